@@ -499,12 +499,12 @@ fn progress_thread(
             let filled = (frac * width as f64) as usize;
             let el = start.elapsed().as_secs_f64();
             let eta = if d > 0 {
-                el * (total - d) as f64 / d as f64
+                format!("~{:.0} s left", el * (total - d) as f64 / d as f64)
             } else {
-                f64::NAN
+                "time left unknown".to_string()
             };
             eprint!(
-                "\r[{}{}] {d}/{total} runs  {el:.1} s elapsed, ~{eta:.0} s left ",
+                "\r[{}{}] {d}/{total} runs  {el:.1} s elapsed, {eta} ",
                 "#".repeat(filled),
                 "-".repeat(width - filled)
             );

@@ -115,6 +115,73 @@ fn main_job_writes_the_four_result_files_with_the_documented_columns() {
     }
 }
 
+/// `--backend gpu` writes the same result files as `--backend cpu` within the GPU's stated tolerances
+/// (DESIGN.md §5: peaks within 1e-3 relative of CPU f64; here also selected cases and statuses equal).
+/// Without an adapter the test prints why and passes, unless `GUSTSWEEP_REQUIRE_GPU` is set (CI sets it
+/// and installs the software Vulkan driver).
+#[test]
+fn gpu_backend_writes_the_cpu_results_within_tolerance() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |backend: &str| {
+        let out = dir.path().join(backend);
+        let mut args: Vec<&str> = SMALL.iter().copied().filter(|a| *a != "cpu").collect();
+        let i = args.iter().position(|a| *a == "--backend").unwrap();
+        args.insert(i + 1, backend);
+        args.extend(["--out", out.to_str().unwrap()]);
+        (sweep(&args, dir.path()), out)
+    };
+    let (g, gout) = run("gpu");
+    if !g.status.success() {
+        let why = stderr(&g);
+        assert_eq!(g.status.code(), Some(2), "{why}");
+        assert!(
+            std::env::var_os("GUSTSWEEP_REQUIRE_GPU").is_none(),
+            "GUSTSWEEP_REQUIRE_GPU is set but the GPU backend did not run: {why}"
+        );
+        eprintln!("skipped: no GPU backend here ({})", why.trim());
+        return;
+    }
+    let (c, cout) = run("cpu");
+    assert!(c.status.success(), "{}", stderr(&c));
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(gout.join("run.json")).unwrap()).unwrap();
+    assert_eq!(info["backend"], "gpu");
+    assert_eq!(info["precision"], "f32");
+    assert!(!info["adapter"].as_str().unwrap_or_default().is_empty());
+    for file in ["scenarios.csv", "envelope.csv"] {
+        let (gh, gr) = read_csv(&gout.join(file));
+        let (ch, cr) = read_csv(&cout.join(file));
+        assert_eq!(gh, ch, "{file}: columns");
+        assert_eq!(gr.len(), cr.len(), "{file}: rows");
+        let mut worst = 0.0f64;
+        for (grow, crow) in gr.iter().zip(&cr) {
+            for ((name, gv), cv) in gh.iter().zip(grow).zip(crow) {
+                match (gv.parse::<f64>(), cv.parse::<f64>()) {
+                    // A reduction is 100 (1 - cl / ol): two peaks each within 1e-3 move it by at most
+                    // 0.2 percentage points.
+                    (Ok(a), Ok(b)) if name == "reduction_pct" => {
+                        assert!((a - b).abs() <= 0.2, "{file} {name}: gpu {a} vs cpu {b}");
+                    }
+                    // Critical gust lengths are grid values: the same one must win.
+                    (Ok(a), Ok(b)) if name.starts_with("hgust") => {
+                        assert!((a - b).abs() <= 1e-9, "{file} {name}: gpu {a} vs cpu {b}");
+                    }
+                    (Ok(a), Ok(b)) => {
+                        let rel = (a - b).abs() / a.abs().max(b.abs()).max(1.0);
+                        worst = worst.max(rel);
+                        assert!(rel <= 1e-3, "{file} {name}: gpu {a} vs cpu {b} ({rel:.2e})");
+                    }
+                    _ => assert_eq!(gv, cv, "{file} {name}"),
+                }
+            }
+        }
+        eprintln!(
+            "{file}: {} rows, worst relative difference gpu vs cpu f64 {worst:.2e}",
+            gr.len()
+        );
+    }
+}
+
 #[test]
 fn shards_merge_to_the_unsharded_envelope() {
     let dir = tempfile::tempdir().unwrap();

@@ -20,6 +20,7 @@ use gustsweep::engine::{
 };
 use gustsweep::lti::discretize::Hold;
 use gustsweep::lti::{Continuous, Mat, StateSpace};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
@@ -381,7 +382,7 @@ fn agree(what: &str, gpu: &mut GpuBackend, kernel: GpuKernel, batch: &Batch) -> 
     gpu.set_kernel(kernel);
     let what = format!("{what} [{} kernel]", kernel.label());
     let t = Instant::now();
-    let (out, stats) = gpu.simulate_with_stats(batch, None).expect("gpu");
+    let (out, stats) = gpu.simulate_with_stats(batch, None, None).expect("gpu");
     let secs = t.elapsed().as_secs_f64();
     #[allow(clippy::cast_precision_loss)]
     let rate = batch.run_steps() as f64 / secs;
@@ -534,11 +535,14 @@ fn chunked_batch_is_identical() {
     );
     let batch = build_batch(&b, &r, &sim).expect("batch");
     gpu.set_kernel(GpuKernel::Column);
-    let (whole, s1) = gpu.simulate_with_stats(&batch, None).expect("gpu");
+    let (whole, s1) = gpu.simulate_with_stats(&batch, None, None).expect("gpu");
+    // Progress counts runs-equivalents up to the number of runs, over chunks and command buffers.
+    let progress = AtomicUsize::new(0);
     let (chunked, s2) = gpu
-        .simulate_with_stats(&batch, Some(64))
+        .simulate_with_stats(&batch, Some(64), Some(&progress))
         .expect("gpu chunked");
     assert_eq!((s1.chunks, s2.chunks), (1, 3));
+    assert_eq!(progress.load(Ordering::Relaxed), r.len());
     assert_eq!(s1.columns, r.len());
     assert_eq!(whole, chunked);
     compare(

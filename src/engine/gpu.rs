@@ -24,6 +24,7 @@
 use super::batch::{mode, Batch, BatchHeader, RunOutput, RunParams, SysDesc, NO_SLOT};
 use super::EngineError;
 use bytemuck::{Pod, Zeroable};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use wgpu::util::DeviceExt;
 
@@ -53,6 +54,8 @@ const NO_ROUTE: u32 = u32::MAX;
 pub const LOOP_BUDGET: u64 = 49_152;
 /// At most this many steps per dispatch, whatever the driver (short dispatches for GPU watchdogs).
 pub const MAX_STEPS_PER_DISPATCH: u32 = 256;
+/// A chunk's time loop is submitted in at most this many command buffers (progress granularity).
+const PROGRESS_SEGMENTS: usize = 50;
 /// Storage buffers the shader binds.
 const N_STORAGE_BUFFERS: u32 = 12;
 /// Workgroup memory the shader declares: m_s (512 vec4) + x_s (256 vec4) [bytes].
@@ -884,16 +887,19 @@ impl GpuBackend {
 
     /// Steps every run of the batch on the device (f32) and returns one output per run, in batch order.
     pub fn simulate(&self, batch: &Batch) -> Result<Vec<RunOutput>, EngineError> {
-        self.simulate_with_stats(batch, None).map(|(o, _)| o)
+        self.simulate_with_stats(batch, None, None).map(|(o, _)| o)
     }
 
     /// As [`GpuBackend::simulate`], also returning how the batch was cut. `max_chunk_columns` caps the
     /// columns per chunk (tests use it to exercise chunking on small batches); `None`: as many as one
-    /// storage binding holds.
+    /// storage binding holds. `progress`, when given, counts up to the number of runs as the device
+    /// steps through the batch (in runs-equivalents: runs of a chunk times the fraction of its steps
+    /// done), for a progress display on another thread.
     pub fn simulate_with_stats(
         &self,
         batch: &Batch,
         max_chunk_columns: Option<u32>,
+        progress: Option<&AtomicUsize>,
     ) -> Result<(Vec<RunOutput>, GpuStats), EngineError> {
         check_batch(batch)?;
         let h = &batch.header;
@@ -961,7 +967,7 @@ impl GpuBackend {
         debug_assert!(errors_before.is_empty());
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let result = self.run_chunks(batch, &cols, cap, spd, &data, kernel);
+        let result = self.run_chunks(batch, &cols, cap, spd, &data, kernel, progress);
         let val_err = pollster::block_on(val.pop());
         let oom_err = pollster::block_on(oom.pop());
         if let Some(e) = oom_err {
@@ -1015,7 +1021,7 @@ impl GpuBackend {
     }
 
     /// Uploads the batch once and steps it chunk by chunk; returns outputs, chunk and dispatch counts.
-    #[allow(clippy::too_many_lines)]
+    #[allow(clippy::too_many_lines, clippy::too_many_arguments)]
     fn run_chunks(
         &self,
         batch: &Batch,
@@ -1024,6 +1030,7 @@ impl GpuBackend {
         spd: u32,
         data: &[f32],
         kernel: GpuKernel,
+        progress: Option<&AtomicUsize>,
     ) -> Result<(Vec<RunOutput>, usize, usize), EngineError> {
         use wgpu::BufferUsages as U;
         let h = &batch.header;
@@ -1127,7 +1134,7 @@ impl GpuBackend {
             ],
         });
         let mut outputs = vec![RunOutput::default(); batch.runs.len()];
-        let (mut chunks, mut dispatches) = (0usize, 0usize);
+        let (mut chunks, mut dispatches, mut runs_before) = (0usize, 0usize, 0usize);
         for chunk in cols.chunks(cap as usize) {
             // Columns: the run (padding repeats the tile's first run, or the last run) and its derived
             // values. The tiled kernel skips the controllers of tiles without a run that uses one.
@@ -1170,47 +1177,78 @@ impl GpuBackend {
             self.queue.write_buffer(&b_plan, 0, &plan_bytes(n));
             let groups = n.div_ceil(kernel.granule());
             let chunk_out_bytes = u64::from(n) * std::mem::size_of::<RunOutputGpu>() as u64;
-            let mut enc = self
-                .device
-                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("sweep"),
-                });
-            enc.clear_buffer(&b_stf, 0, None);
-            enc.clear_buffer(&b_stu, 0, None);
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("sweep"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.init);
-                pass.set_bind_group(0, &bg, &[0]);
-                pass.dispatch_workgroups(n.div_ceil(WG_SIZE), 1, 1);
-                pass.set_pipeline(match kernel {
-                    GpuKernel::Tiled => &self.step,
-                    GpuKernel::Column => &self.step_col,
-                });
-                for d in 0..n_disp {
-                    #[allow(clippy::cast_possible_truncation)]
-                    let offset = (d as u64 * align) as u32;
-                    pass.set_bind_group(0, &bg, &[offset]);
-                    pass.dispatch_workgroups(groups, 1, 1);
+            // The time loop goes to the queue in up to PROGRESS_SEGMENTS command buffers, all
+            // submitted at once (no idle gaps on the device); waiting for them in order reports progress.
+            let per_segment = n_disp.div_ceil(PROGRESS_SEGMENTS).max(1);
+            let chunk_runs = chunk.iter().flatten().count();
+            let mut submitted = Vec::new();
+            let mut d0 = 0;
+            loop {
+                let d1 = (d0 + per_segment).min(n_disp);
+                let (first, last) = (d0 == 0, d1 == n_disp);
+                let mut enc = self
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("sweep"),
+                    });
+                if first {
+                    enc.clear_buffer(&b_stf, 0, None);
+                    enc.clear_buffer(&b_stu, 0, None);
                 }
-                pass.set_pipeline(&self.finish);
-                pass.set_bind_group(0, &bg, &[0]);
-                pass.dispatch_workgroups(n.div_ceil(WG_SIZE), 1, 1);
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("sweep"),
+                        timestamp_writes: None,
+                    });
+                    if first {
+                        pass.set_pipeline(&self.init);
+                        pass.set_bind_group(0, &bg, &[0]);
+                        pass.dispatch_workgroups(n.div_ceil(WG_SIZE), 1, 1);
+                    }
+                    pass.set_pipeline(match kernel {
+                        GpuKernel::Tiled => &self.step,
+                        GpuKernel::Column => &self.step_col,
+                    });
+                    for d in d0..d1 {
+                        #[allow(clippy::cast_possible_truncation)]
+                        let offset = (d as u64 * align) as u32;
+                        pass.set_bind_group(0, &bg, &[offset]);
+                        pass.dispatch_workgroups(groups, 1, 1);
+                    }
+                    if last {
+                        pass.set_pipeline(&self.finish);
+                        pass.set_bind_group(0, &bg, &[0]);
+                        pass.dispatch_workgroups(n.div_ceil(WG_SIZE), 1, 1);
+                    }
+                }
+                if last {
+                    enc.copy_buffer_to_buffer(&b_out, 0, &b_read, 0, chunk_out_bytes);
+                }
+                submitted.push((self.queue.submit([enc.finish()]), d1));
+                if last {
+                    break;
+                }
+                d0 = d1;
             }
-            enc.copy_buffer_to_buffer(&b_out, 0, &b_read, 0, chunk_out_bytes);
-            let idx = self.queue.submit([enc.finish()]);
             let (tx, rx) = std::sync::mpsc::channel();
             b_read.map_async(wgpu::MapMode::Read, ..chunk_out_bytes, move |r| {
                 let _ = tx.send(r);
             });
-            self.device
-                .poll(wgpu::PollType::Wait {
-                    submission_index: Some(idx),
-                    timeout: None,
-                })
-                .map_err(|e| gpu_err("waiting for the device", e))?;
+            for (idx, d1) in submitted {
+                self.device
+                    .poll(wgpu::PollType::Wait {
+                        submission_index: Some(idx),
+                        timeout: None,
+                    })
+                    .map_err(|e| gpu_err("waiting for the device", e))?;
+                if let Some(p) = progress {
+                    let steps_done = (d1 as u64 * u64::from(spd)).min(u64::from(h.n_steps));
+                    #[allow(clippy::cast_possible_truncation)]
+                    let runs_done =
+                        (chunk_runs as u64 * steps_done / u64::from(h.n_steps.max(1))) as usize;
+                    p.store(runs_before + runs_done, Ordering::Relaxed);
+                }
+            }
             rx.recv()
                 .map_err(|e| gpu_err("reading results back", e))?
                 .map_err(|e| gpu_err("reading results back", e))?;
@@ -1226,6 +1264,7 @@ impl GpuBackend {
                 }
             }
             b_read.unmap();
+            runs_before += chunk_runs;
             chunks += 1;
             dispatches += n_disp;
         }

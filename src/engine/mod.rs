@@ -167,8 +167,7 @@ pub fn run_backend(
         }
         #[cfg(feature = "gpu")]
         Backend::Gpu(g) => {
-            let outputs = g.simulate(batch)?;
-            progress.store(batch.runs.len(), std::sync::atomic::Ordering::Relaxed);
+            let (outputs, _) = g.simulate_with_stats(batch, None, Some(progress))?;
             let histories = if history_runs.is_empty() {
                 Vec::new()
             } else {
