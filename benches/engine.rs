@@ -1,6 +1,8 @@
 //! Engine throughput: scenario-steps per second of the CPU backend (f64 and f32, 1 and 2 threads)
-//! on a slice of the large scenario set, and the GEMM rate of the same matrix shape for comparison.
-//! Set GUSTSWEEP_BENCH_LIGHT=1 for a quick run (fewer samples, shorter window).
+//! on a slice of the large scenario set, of the GPU backend (both kernels; only the column kernel on a
+//! software driver) on the same runs and on a batch of 65,536 runs, and the GEMM rate of the step's
+//! matrix shape for comparison. Set GUSTSWEEP_BENCH_LIGHT=1 for a quick run (fewer samples, shorter
+//! window, smaller batches). Without a GPU adapter the GPU group prints why and is skipped.
 //!
 //! Effective GFLOP/s counts the step as dense work: per run and step, 2 n (n + 4) for the plant
 //! (`Phi x + G v`), 2 p (n + 4) for the outputs, plus the controllers' and MDFs' dense products.
@@ -15,27 +17,26 @@ fn light() -> bool {
     std::env::var_os("GUSTSWEEP_BENCH_LIGHT").is_some()
 }
 
-/// A slice of `scenarios/large.toml`-like runs: 64 H values x constant masses, open loop and matched.
+/// `scenarios/large.toml`-like runs: 64 H values x constant masses (cycled), open loop and matched.
 fn batch(n_runs: usize, n_steps: usize) -> Batch {
     let b = gustsweep::synth::reference_bundle().expect("reference bundle");
     let masses = [0.15, 0.2, 0.3, 0.375, 0.45, 0.6];
-    let mut runs = Vec::new();
-    'outer: for (mi, &kg) in masses.iter().enumerate() {
-        for i in 0..64 {
-            for m in [mode::OPEN_LOOP, mode::MATCHED] {
-                runs.push(RunSpec {
-                    hgust_m: 4.0 + 16.0 * f64::from(i) / 63.0,
-                    amplitude_mps: 1.0 + mi as f64 * 0.5,
-                    mass: MassSpec::constant(kg),
-                    mode: m,
-                    fixed_case: 0,
-                });
-                if runs.len() == n_runs {
-                    break 'outer;
-                }
+    let runs: Vec<RunSpec> = (0..n_runs)
+        .map(|r| {
+            let (i, mi) = ((r / 2) % 64, (r / 128) % masses.len());
+            RunSpec {
+                hgust_m: 4.0 + 16.0 * i as f64 / 63.0,
+                amplitude_mps: 1.0 + mi as f64 * 0.5,
+                mass: MassSpec::constant(masses[mi]),
+                mode: if r % 2 == 0 {
+                    mode::OPEN_LOOP
+                } else {
+                    mode::MATCHED
+                },
+                fixed_case: 0,
             }
-        }
-    }
+        })
+        .collect();
     let dt = 2e-3;
     let sim = SimSettings {
         dt_s: dt,
@@ -103,6 +104,65 @@ fn engine(c: &mut Criterion) {
     g.finish();
 }
 
+/// The GPU backend on the CPU bench's batch and on 65,536 runs (GPUs only: a software driver steps
+/// about 1e5 scenario-steps/s, so it gets the small batch and the column kernel only).
+#[cfg(feature = "gpu")]
+fn engine_gpu(c: &mut Criterion) {
+    use gustsweep::engine::gpu::{GpuBackend, GpuKernel};
+    let mut gpu = match GpuBackend::new() {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("engine_gpu skipped: {e}");
+            return;
+        }
+    };
+    let software = gpu.device_kind() == "cpu";
+    eprintln!(
+        "engine_gpu on {} [{}] ({})",
+        gpu.adapter_name(),
+        gpu.device_kind(),
+        gpu.driver()
+    );
+    let sizes: &[(usize, usize)] = match (software, light()) {
+        (true, true) => &[(64, 200)],
+        (true, false) => &[(256, 1000)],
+        (false, true) => &[(768, 1000), (65_536, 200)],
+        (false, false) => &[(768, 1000), (65_536, 1000)],
+    };
+    let kernels: &[GpuKernel] = if software {
+        &[GpuKernel::Column]
+    } else {
+        &[GpuKernel::Tiled, GpuKernel::Column]
+    };
+    let mut g = c.benchmark_group("engine_gpu");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(if light() { 3 } else { 20 }));
+    for &(n_runs, n_steps) in sizes {
+        let b = batch(n_runs, n_steps);
+        eprintln!(
+            "engine_gpu batch: {} runs x {} steps, {:.0} flop per run-step",
+            b.runs.len(),
+            b.header.n_steps,
+            flops_per_run_step(&b)
+        );
+        g.throughput(Throughput::Elements(b.run_steps()));
+        for &k in kernels {
+            gpu.set_kernel(k);
+            g.bench_with_input(
+                BenchmarkId::new(k.label(), format!("{n_runs}x{n_steps}")),
+                &b,
+                |bch, b| bch.iter(|| gpu.simulate(b).unwrap()),
+            );
+        }
+    }
+    g.finish();
+}
+
+#[cfg(not(feature = "gpu"))]
+fn engine_gpu(_: &mut Criterion) {
+    eprintln!("engine_gpu skipped: built without feature `gpu`");
+}
+
 /// The GEMM of the step's shape: (n x n) times (n x 32), n = the plant's state count, f64 and f32.
 fn gemm(c: &mut Criterion) {
     let n = 76;
@@ -121,5 +181,5 @@ fn gemm(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, engine, gemm);
+criterion_group!(benches, engine, engine_gpu, gemm);
 criterion_main!(benches);

@@ -32,9 +32,18 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     fn of(v: f64) -> Self;
     /// To f64.
     fn f64(self) -> f64;
+    /// State entries smaller in magnitude than this are set to zero after every update (0: never).
+    ///
+    /// Stable modes decay geometrically towards zero, and in f32 they reach the subnormal range
+    /// (below 1.2e-38) within seconds of simulated time; x86 cores take a microcode assist on every
+    /// multiply with a subnormal operand, which made the f32 path slower than f64 (BENCHMARKS.md).
+    /// 1e-30 is 23 orders of magnitude below f32's resolution of any state of order one, so the flush
+    /// changes no result; f64 needs none (its subnormals start at 2.2e-308).
+    const FLUSH_BELOW: Self;
 }
 
 impl Real for f64 {
+    const FLUSH_BELOW: Self = 0.0;
     fn of(v: f64) -> Self {
         v
     }
@@ -44,9 +53,17 @@ impl Real for f64 {
 }
 
 impl Real for f32 {
+    const FLUSH_BELOW: Self = 1e-30;
     #[allow(clippy::cast_possible_truncation)]
     fn of(v: f64) -> Self {
-        v as f32
+        let x = v as f32;
+        // Matrix entries and inputs below the flush level are noise at f32 resolution; keeping them
+        // subnormal would slow every product they enter (see FLUSH_BELOW).
+        if x.abs() < Self::FLUSH_BELOW {
+            0.0
+        } else {
+            x
+        }
     }
     fn f64(self) -> f64 {
         f64::from(self)
@@ -356,6 +373,18 @@ impl CpuBackend {
 /// Outputs (with their run indices) and histories of one block.
 type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 
+/// Sets the entries of `m` smaller in magnitude than [`Real::FLUSH_BELOW`] to zero.
+fn flush_tiny<T: Real>(m: &mut DMatrix<T>) {
+    let t = T::FLUSH_BELOW;
+    if t > T::zero() {
+        for v in m.iter_mut() {
+            if v.abs() < t {
+                *v = T::zero();
+            }
+        }
+    }
+}
+
 /// `out = a * x` (gemm without allocation).
 fn mul<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
     out.gemm(T::one(), a, x, T::zero());
@@ -402,6 +431,7 @@ impl<T: Real> SubState<T> {
         mul(&mut self.xn, &s.a, &self.x);
         mul_add(&mut self.xn, &s.b, &self.inp);
         std::mem::swap(&mut self.x, &mut self.xn);
+        flush_tiny(&mut self.x);
     }
 }
 
@@ -735,6 +765,7 @@ fn step_block<T: Real>(
             }
         }
         std::mem::swap(&mut x, &mut xn);
+        flush_tiny(&mut x);
         for (i, cs) in ctrl.iter_mut().enumerate() {
             let cr = &prep.ctrls[i];
             if k % cr.sys.every == 0 {
@@ -760,4 +791,44 @@ fn step_block<T: Real>(
         runs.iter().copied().zip(out).collect(),
         hist.into_iter().map(|(_, h)| h).collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// f32 conversion and state updates keep f32 states out of the subnormal range (below
+    /// `f32::MIN_POSITIVE` = 1.18e-38), where x86 arithmetic takes microcode assists; f64 is untouched.
+    #[test]
+    fn f32_states_and_entries_below_the_flush_level_become_zero() {
+        assert_eq!(<f32 as Real>::of(1e-39), 0.0);
+        assert_eq!(<f32 as Real>::of(-3e-31), 0.0);
+        assert_eq!(<f32 as Real>::of(2e-30), 2e-30_f32);
+        assert_eq!(<f64 as Real>::of(1e-320), 1e-320);
+        let sub = f32::MIN_POSITIVE / 4.0;
+        assert!(sub.is_subnormal());
+        let mut m = DMatrix::<f32>::from_column_slice(2, 3, &[sub, -5e-31, 2e-30, 1.0, -0.0, -7.5]);
+        flush_tiny(&mut m);
+        assert_eq!(m.as_slice(), &[0.0, 0.0, 2e-30, 1.0, 0.0, -7.5]);
+        assert!(m.iter().all(|v| !v.is_subnormal()));
+        let mut d = DMatrix::<f64>::from_column_slice(1, 2, &[1e-310, 1e-40]);
+        flush_tiny(&mut d);
+        assert_eq!(d.as_slice(), &[1e-310, 1e-40]);
+    }
+
+    /// A decaying state stepped in f32 reaches exactly zero instead of lingering subnormal.
+    #[test]
+    fn a_decaying_f32_state_reaches_zero_not_subnormal() {
+        let mut x = DMatrix::<f32>::from_element(3, 2, 1.0);
+        let a = DMatrix::<f32>::from_diagonal_element(3, 3, 0.5);
+        let mut xn = x.clone();
+        for _ in 0..200 {
+            mul(&mut xn, &a, &x);
+            std::mem::swap(&mut x, &mut xn);
+            flush_tiny(&mut x);
+            assert!(x.iter().all(|v| !v.is_subnormal()));
+        }
+        // 0.5^200 = 6e-61: far below the flush level, so exactly zero.
+        assert!(x.iter().all(|&v| v == 0.0));
+    }
 }

@@ -1177,11 +1177,30 @@ impl GpuBackend {
             self.queue.write_buffer(&b_plan, 0, &plan_bytes(n));
             let groups = n.div_ceil(kernel.granule());
             let chunk_out_bytes = u64::from(n) * std::mem::size_of::<RunOutputGpu>() as u64;
-            // The time loop goes to the queue in up to PROGRESS_SEGMENTS command buffers, all
-            // submitted at once (no idle gaps on the device); waiting for them in order reports progress.
+            // The time loop goes to the queue in up to PROGRESS_SEGMENTS command buffers. Two are kept in
+            // flight (no idle gaps on the device): after submitting one, the host waits for the one
+            // before and reports progress. (Software drivers may execute a command buffer inside
+            // `submit`; progress is then reported one segment late, still steadily.)
             let per_segment = n_disp.div_ceil(PROGRESS_SEGMENTS).max(1);
             let chunk_runs = chunk.iter().flatten().count();
-            let mut submitted = Vec::new();
+            let wait = |idx: wgpu::SubmissionIndex, d1: usize| -> Result<(), EngineError> {
+                self.device
+                    .poll(wgpu::PollType::Wait {
+                        submission_index: Some(idx),
+                        timeout: None,
+                    })
+                    .map_err(|e| gpu_err("waiting for the device", e))?;
+                if let Some(p) = progress {
+                    let steps_done = (d1 as u64 * u64::from(spd)).min(u64::from(h.n_steps));
+                    #[allow(clippy::cast_possible_truncation)]
+                    let runs_done =
+                        (chunk_runs as u64 * steps_done / u64::from(h.n_steps.max(1))) as usize;
+                    p.store(runs_before + runs_done, Ordering::Relaxed);
+                }
+                Ok(())
+            };
+            let mut readback = None;
+            let mut in_flight: Option<(wgpu::SubmissionIndex, usize)> = None;
             let mut d0 = 0;
             loop {
                 let d1 = (d0 + per_segment).min(n_disp);
@@ -1224,32 +1243,28 @@ impl GpuBackend {
                 if last {
                     enc.copy_buffer_to_buffer(&b_out, 0, &b_read, 0, chunk_out_bytes);
                 }
-                submitted.push((self.queue.submit([enc.finish()]), d1));
+                let idx = self.queue.submit([enc.finish()]);
+                if last {
+                    let (tx, rx) = std::sync::mpsc::channel();
+                    b_read.map_async(wgpu::MapMode::Read, ..chunk_out_bytes, move |r| {
+                        let _ = tx.send(r);
+                    });
+                    readback = Some(rx);
+                }
+                if let Some((prev, prev_d1)) = in_flight.replace((idx, d1)) {
+                    wait(prev, prev_d1)?;
+                }
                 if last {
                     break;
                 }
                 d0 = d1;
             }
-            let (tx, rx) = std::sync::mpsc::channel();
-            b_read.map_async(wgpu::MapMode::Read, ..chunk_out_bytes, move |r| {
-                let _ = tx.send(r);
-            });
-            for (idx, d1) in submitted {
-                self.device
-                    .poll(wgpu::PollType::Wait {
-                        submission_index: Some(idx),
-                        timeout: None,
-                    })
-                    .map_err(|e| gpu_err("waiting for the device", e))?;
-                if let Some(p) = progress {
-                    let steps_done = (d1 as u64 * u64::from(spd)).min(u64::from(h.n_steps));
-                    #[allow(clippy::cast_possible_truncation)]
-                    let runs_done =
-                        (chunk_runs as u64 * steps_done / u64::from(h.n_steps.max(1))) as usize;
-                    p.store(runs_before + runs_done, Ordering::Relaxed);
-                }
+            if let Some((idx, d1)) = in_flight {
+                wait(idx, d1)?;
             }
-            rx.recv()
+            readback
+                .ok_or_else(|| EngineError::Internal("no readback was queued".into()))?
+                .recv()
                 .map_err(|e| gpu_err("reading results back", e))?
                 .map_err(|e| gpu_err("reading results back", e))?;
             {
