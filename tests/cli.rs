@@ -206,22 +206,15 @@ fn shards_merge_to_the_unsharded_envelope() {
     }
     let o = sweep(&m, dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
-    let (h1, r1) = read_csv(&whole.join("envelope.csv"));
-    let (h2, r2) = read_csv(&merged.join("envelope.csv"));
-    assert_eq!(h1, h2);
-    assert_eq!(r1.len(), r2.len());
-    // A shard groups its runs into different blocks than the whole grid, and the block's matrix
-    // products round differently (~1e-14 relative): text fields equal, numbers within 1e-12.
-    for (a, b) in r1.iter().zip(&r2) {
-        for (x, y) in a.iter().zip(b) {
-            match (x.parse::<f64>(), y.parse::<f64>()) {
-                (Ok(u), Ok(v)) => assert!(
-                    (u - v).abs() <= 1e-12 * u.abs().max(v.abs()).max(1.0),
-                    "{x} vs {y}"
-                ),
-                _ => assert_eq!(x, y),
-            }
-        }
+    // Each run's arithmetic does not depend on the runs that share its block (engine::dense), so the
+    // shards' rows, and the envelope merged from them, equal the whole run's to the last digit.
+    for file in ["scenarios.csv", "envelope.csv"] {
+        let (h1, mut r1) = read_csv(&whole.join(file));
+        let (h2, mut r2) = read_csv(&merged.join(file));
+        assert_eq!(h1, h2, "{file}");
+        r1.sort();
+        r2.sort();
+        assert_eq!(r1, r2, "{file}");
     }
 }
 

@@ -32,6 +32,8 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     fn of(v: f64) -> Self;
     /// To f64.
     fn f64(self) -> f64;
+    /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous): [`super::dense`].
+    fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
     /// State entries smaller in magnitude than this are set to zero after every update (0: never).
     ///
     /// Stable modes decay geometrically towards zero, and in f32 they reach the subnormal range
@@ -44,6 +46,9 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
 
 impl Real for f64 {
     const FLUSH_BELOW: Self = 0.0;
+    fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool) {
+        super::dense::gemm_f64(out, a, x, mkn, acc);
+    }
     fn of(v: f64) -> Self {
         v
     }
@@ -54,6 +59,9 @@ impl Real for f64 {
 
 impl Real for f32 {
     const FLUSH_BELOW: Self = 1e-30;
+    fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool) {
+        super::dense::gemm_f32(out, a, x, mkn, acc);
+    }
     #[allow(clippy::cast_possible_truncation)]
     fn of(v: f64) -> Self {
         let x = v as f32;
@@ -377,22 +385,23 @@ type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 fn flush_tiny<T: Real>(m: &mut DMatrix<T>) {
     let t = T::FLUSH_BELOW;
     if t > T::zero() {
-        for v in m.iter_mut() {
-            if v.abs() < t {
-                *v = T::zero();
-            }
+        // A branch-free select over the contiguous storage (vectorises).
+        for v in m.as_mut_slice() {
+            *v = if v.abs() < t { T::zero() } else { *v };
         }
     }
 }
 
-/// `out = a * x` (gemm without allocation).
+/// `out = a * x` (no allocation).
 fn mul<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
-    out.gemm(T::one(), a, x, T::zero());
+    let mkn = (a.nrows(), a.ncols(), x.ncols());
+    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, false);
 }
 
 /// `out += a * x`.
 fn mul_add<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
-    out.gemm(T::one(), a, x, T::one());
+    let mkn = (a.nrows(), a.ncols(), x.ncols());
+    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, true);
 }
 
 /// Gathers rows `idx` of `src` into `dst` (dst has idx.len() rows).

@@ -7,6 +7,7 @@
 pub mod batch;
 pub mod build;
 pub mod cpu;
+mod dense;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 
