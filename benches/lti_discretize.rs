@@ -5,33 +5,9 @@
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use gustsweep::lti::discretize::Hold;
-use gustsweep::lti::{Continuous, Mat, StateSpace};
-use std::time::Duration;
 
-/// SplitMix64 (Steele, Lea & Flood 2014).
-struct Rng(u64);
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-    fn mat(&mut self, r: usize, c: usize) -> Mat {
-        Mat::from_fn(r, c, |_, _| self.uniform())
-    }
-}
-
-/// Random stable system: spectrum roughly in |s + 1.5| < 1 (circular law); 3 inputs (two commands
-/// and the gust, as the plant) and 8 outputs.
-fn system(n: usize, seed: u64) -> StateSpace<Continuous> {
-    let mut rng = Rng(seed);
-    let a = rng.mat(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5;
-    StateSpace::new(a, rng.mat(n, 3), rng.mat(8, n), rng.mat(8, 3), Continuous)
-        .expect("valid system")
-}
+mod common;
+use common::{config, system};
 
 fn bench_c2d(c: &mut Criterion) {
     let mut g = c.benchmark_group("c2d");
@@ -59,17 +35,6 @@ fn bench_freqresp(c: &mut Criterion) {
         });
     }
     g.finish();
-}
-
-fn config() -> Criterion {
-    let c = Criterion::default();
-    if std::env::var_os("GUSTSWEEP_BENCH_LIGHT").is_some() {
-        c.sample_size(10)
-            .warm_up_time(Duration::from_millis(200))
-            .measurement_time(Duration::from_millis(500))
-    } else {
-        c
-    }
 }
 
 criterion_group! {

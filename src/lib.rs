@@ -16,5 +16,6 @@ pub mod gust;
 pub mod lti;
 pub mod model;
 pub mod report;
+pub mod rng;
 pub mod scenario;
 pub mod synth;

@@ -20,6 +20,7 @@ use gustsweep::engine::{
 };
 use gustsweep::lti::discretize::Hold;
 use gustsweep::lti::{Continuous, Mat, StateSpace};
+use gustsweep::rng::SplitMix;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
@@ -76,18 +77,6 @@ const MEASURED: [&str; 7] = ["theta", "q", "v_ias", "alpha", "az_fu", "az_wtl", 
 const CASES: [(&str, f64); 3] = [("450g", 0.45), ("300g", 0.30), ("150g", 0.15)];
 const GRID: [f64; 5] = [0.15, 0.225, 0.30, 0.375, 0.45];
 
-/// Deterministic pseudo-random numbers in [-1, 1) (splitmix64), for the coefficients of extra modes.
-fn splitmix(state: &mut u64) -> f64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^= z >> 31;
-    #[allow(clippy::cast_precision_loss)]
-    let u = (z >> 11) as f64 / (1u64 << 53) as f64;
-    2.0 * u - 1.0
-}
-
 /// Plant matrices with the three main modes and `extra` further lightly damped modes (50..., rad/s,
 /// weakly coupled to the WRBM): 2 (3 + extra) + 1 states, the gust lag last.
 fn plant_matrices(m_tip: f64, extra: usize) -> (Mat, Mat, Mat, Mat) {
@@ -95,7 +84,7 @@ fn plant_matrices(m_tip: f64, extra: usize) -> (Mat, Mat, Mat, Mat) {
     let modes = 3 + extra;
     let n = 2 * modes + 1;
     let lag = n - 1;
-    let mut rng = 0x5eed_u64;
+    let mut rng = SplitMix(0x5eed);
     let mut a = Mat::zeros(n, n);
     let mut b = Mat::zeros(n, 3);
     for j in 0..modes {
@@ -105,9 +94,9 @@ fn plant_matrices(m_tip: f64, extra: usize) -> (Mat, Mat, Mat, Mat) {
             (
                 50.0 + 10.0 * (j - 3) as f64,
                 0.05,
-                5.0 * splitmix(&mut rng),
-                5.0 * splitmix(&mut rng),
-                splitmix(&mut rng),
+                5.0 * rng.uniform(),
+                5.0 * rng.uniform(),
+                rng.uniform(),
             )
         };
         let w = w0 / (mass / 1.3).sqrt();

@@ -144,24 +144,14 @@ kernel!(gemm_f32, f32, 32);
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SplitMix;
     use nalgebra::DMatrix;
-
-    fn splitmix(state: &mut u64) -> f64 {
-        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = *state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        #[allow(clippy::cast_precision_loss)]
-        let u = (z >> 11) as f64 / (1u64 << 53) as f64;
-        2.0 * u - 1.0
-    }
 
     /// Against nalgebra's product (an independent implementation) for every shape class the engine
     /// uses, in both precisions, assigning and accumulating.
     #[test]
     fn products_match_nalgebra_for_the_engine_shapes() {
-        let mut seed = 7u64;
+        let mut rng = SplitMix(7);
         let shapes = [
             (76, 76, 32),
             (76, 76, 30),
@@ -176,9 +166,9 @@ mod tests {
             (0, 5, 4),
         ];
         for &(m, k, n) in &shapes {
-            let a = DMatrix::<f64>::from_fn(m, k, |_, _| splitmix(&mut seed));
-            let x = DMatrix::<f64>::from_fn(k, n, |_, _| splitmix(&mut seed));
-            let o0 = DMatrix::<f64>::from_fn(m, n, |_, _| splitmix(&mut seed));
+            let a = DMatrix::<f64>::from_fn(m, k, |_, _| rng.uniform());
+            let x = DMatrix::<f64>::from_fn(k, n, |_, _| rng.uniform());
+            let o0 = DMatrix::<f64>::from_fn(m, n, |_, _| rng.uniform());
             let want = &a * &x;
             let mut out = o0.clone();
             gemm_f64(
@@ -221,10 +211,10 @@ mod tests {
     /// makes shards of a sweep bit-identical to the whole sweep).
     #[test]
     fn a_column_does_not_depend_on_its_neighbours() {
-        let mut seed = 11u64;
+        let mut rng = SplitMix(11);
         let (m, k) = (76, 80);
-        let a = DMatrix::<f64>::from_fn(m, k, |_, _| splitmix(&mut seed));
-        let x = DMatrix::<f64>::from_fn(k, 7, |_, _| splitmix(&mut seed));
+        let a = DMatrix::<f64>::from_fn(m, k, |_, _| rng.uniform());
+        let x = DMatrix::<f64>::from_fn(k, 7, |_, _| rng.uniform());
         let mut whole = DMatrix::<f64>::zeros(m, 7);
         gemm_f64(
             whole.as_mut_slice(),

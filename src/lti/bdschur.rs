@@ -384,7 +384,7 @@ mod tests {
 
     /// Random similarity with moderate condition number.
     fn mixing(n: usize, rng: &mut Rng) -> Mat {
-        Mat::identity(n, n) + rng.mat(n, n) * (0.5 / (n as f64).sqrt())
+        Mat::identity(n, n) + rng.matrix(n, n) * (0.5 / (n as f64).sqrt())
     }
 
     fn check_block_structure(a: &Mat, blocks: &[(usize, usize)]) {
@@ -467,8 +467,14 @@ mod tests {
         let n = t.nrows();
         let v = mixing(n, &mut rng);
         let a = &v * t * v.clone().try_inverse().unwrap();
-        let sys =
-            StateSpace::new(a, rng.mat(n, 2), rng.mat(3, n), rng.mat(3, 2), Continuous).unwrap();
+        let sys = StateSpace::new(
+            a,
+            rng.matrix(n, 2),
+            rng.matrix(3, n),
+            rng.matrix(3, 2),
+            Continuous,
+        )
+        .unwrap();
         let bd = block_diagonalize(&sys, 1e3).unwrap();
         check_block_structure(bd.system.a(), &bd.blocks);
         assert_eq!(bd.blocks.len(), spec.len(), "{:?}", bd.blocks);
@@ -502,8 +508,8 @@ mod tests {
         let a = &v * t * v.clone().try_inverse().unwrap();
         let sys = StateSpace::new(
             a,
-            rng.mat(n, 3),
-            rng.mat(4, n),
+            rng.matrix(n, 3),
+            rng.matrix(4, n),
             Mat::zeros(4, 3),
             Continuous,
         )
@@ -552,11 +558,11 @@ mod tests {
                 let v = mixing(t.nrows(), &mut rng);
                 &v * t * v.clone().try_inverse().unwrap()
             } else {
-                rng.mat(n, n) * 2.0 - Mat::identity(n, n) * 1.5
+                rng.matrix(n, n) * 2.0 - Mat::identity(n, n) * 1.5
             };
             let n = a.nrows();
             let (m, p) = (1 + trial % 3, 1 + trial % 2);
-            let (b, c, d) = (rng.mat(n, m), rng.mat(p, n), rng.mat(p, m));
+            let (b, c, d) = (rng.matrix(n, m), rng.matrix(p, n), rng.matrix(p, m));
             let cond_max = [1e2, 1e3, 1e4][trial % 3];
             if trial % 2 == 0 {
                 let sys = StateSpace::new(a.clone(), b, c, d, Continuous).unwrap();
@@ -599,7 +605,7 @@ mod tests {
             &mut rng,
         );
         let t22 = quasi_triangular(&[(-1.0, 3.0), (-2.0, 0.0), (-4.0, 0.0)], 1.0, &mut rng);
-        let c = rng.mat(6, 4);
+        let c = rng.matrix(6, 4);
         let x = solve_quasi_triangular_sylvester(&t11, &t22, &c, f64::INFINITY).unwrap();
         let r = (&t11 * &x - &x * &t22 - &c).norm() / c.norm();
         assert!(r < 1e-14, "residual {r:e}");

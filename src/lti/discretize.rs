@@ -609,29 +609,12 @@ mod tests {
     use super::*;
     use nalgebra::dmatrix;
 
-    /// SplitMix64 (Steele, Lea & Flood 2014): seeded test randomness.
-    struct Rng(u64);
-    impl Rng {
-        fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        /// Uniform in [-1, 1).
-        fn uniform(&mut self) -> f64 {
-            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-        fn mat(&mut self, r: usize, c: usize) -> Mat {
-            Mat::from_fn(r, c, |_, _| self.uniform())
-        }
-    }
+    use crate::rng::SplitMix as Rng;
 
     /// A random matrix with spectrum roughly in the disc |s + 1.5| < 1 (circular law: uniform [-1,1]
     /// entries have variance 1/3).
     fn stable_a(rng: &mut Rng, n: usize) -> Mat {
-        rng.mat(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5
+        rng.matrix(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5
     }
 
     fn rel(a: &Mat, b: &Mat) -> f64 {
@@ -757,7 +740,7 @@ mod tests {
         let mut rng = Rng(0x5eed_0001);
         for n in [2, 5, 12, 30] {
             for scale in [1e-3, 0.1, 1.0, 4.0, 30.0] {
-                let r = rng.mat(n, n);
+                let r = rng.matrix(n, n);
                 let a = &r * (scale / norm1(&r));
                 let ours = expm(&a);
                 let theirs = a.exp();
@@ -862,7 +845,7 @@ mod tests {
         let mut rng = Rng(0x5eed_0002);
         for n in [3, 8, 20] {
             for scale in [0.05, 0.7, 2.0] {
-                let r = rng.mat(n, n);
+                let r = rng.matrix(n, n);
                 let x = &r * (scale / norm1(&r));
                 let l = logm(&expm(&x)).unwrap();
                 assert!(
@@ -928,7 +911,7 @@ mod tests {
             let dt = 0.001 + 0.2 * (rng.uniform() + 1.0);
             let diag: Vec<f64> = (0..n).map(|_| 10.0 * rng.uniform()).collect();
             let a = Mat::from_diagonal(&nalgebra::DVector::from_vec(diag.clone()));
-            let b = rng.mat(n, m);
+            let b = rng.matrix(n, m);
             let (phi, g) = zoh_matrices(&a, &b, dt);
             for i in 0..n {
                 let e = (diag[i] * dt).exp();
@@ -970,7 +953,14 @@ mod tests {
 
     fn random_system(rng: &mut Rng, n: usize, m: usize, p: usize) -> StateSpace<Continuous> {
         let a = stable_a(rng, n);
-        StateSpace::new(a, rng.mat(n, m), rng.mat(p, n), rng.mat(p, m), Continuous).unwrap()
+        StateSpace::new(
+            a,
+            rng.matrix(n, m),
+            rng.matrix(p, n),
+            rng.matrix(p, m),
+            Continuous,
+        )
+        .unwrap()
     }
 
     /// The causal FOH state-space form (module docs) gives the same outputs as the raw physical-state

@@ -333,23 +333,7 @@ mod tests {
     use crate::lti::{Continuous, Discrete};
     use nalgebra::dmatrix;
 
-    /// SplitMix64 (Steele, Lea & Flood 2014): seeded test randomness.
-    struct Rng(u64);
-    impl Rng {
-        fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        fn uniform(&mut self) -> f64 {
-            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-        fn mat(&mut self, r: usize, c: usize) -> Mat {
-            Mat::from_fn(r, c, |_, _| self.uniform())
-        }
-    }
+    use crate::rng::SplitMix as Rng;
 
     fn rel(a: &DMatrix<C64>, b: &DMatrix<C64>) -> f64 {
         (a - b).norm() / b.norm()
@@ -367,8 +351,8 @@ mod tests {
     fn freqresp_matches_dense_evaluation() {
         let mut rng = Rng(0xf4e0_0001);
         let (n, m, p) = (30, 3, 4);
-        let a = rng.mat(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5;
-        let (b, c, d) = (rng.mat(n, m), rng.mat(p, n), rng.mat(p, m));
+        let a = rng.matrix(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5;
+        let (b, c, d) = (rng.matrix(n, m), rng.matrix(p, n), rng.matrix(p, m));
         let sc = StateSpace::new(a.clone(), b.clone(), c.clone(), d.clone(), Continuous).unwrap();
         let w = logspace(-2.0, 2.0, 60);
         for (g, &wk) in sc.freqresp(&w).iter().zip(&w) {
@@ -376,7 +360,7 @@ mod tests {
             assert!(rel(g, &r) < 1e-10, "w = {wk}: {}", rel(g, &r));
         }
         let dt = 0.05;
-        let ad = rng.mat(n, n) * (0.8 * (3.0 / n as f64).sqrt());
+        let ad = rng.matrix(n, n) * (0.8 * (3.0 / n as f64).sqrt());
         let sd = StateSpace::new(ad, b, c, d, Discrete { dt }).unwrap();
         let wd = logspace(-2.0, (std::f64::consts::PI / dt).log10(), 60);
         for (g, &wk) in sd.freqresp(&wd).iter().zip(&wd) {
@@ -395,11 +379,11 @@ mod tests {
     fn freqresp_parallel_path_matches_dense_evaluation() {
         let mut rng = Rng(0xf4e0_0002);
         let n = 24;
-        let a = rng.mat(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5;
+        let a = rng.matrix(n, n) * (3.0 / n as f64).sqrt() - Mat::identity(n, n) * 1.5;
         let s = StateSpace::new(
             a,
-            rng.mat(n, 2),
-            rng.mat(2, n),
+            rng.matrix(n, 2),
+            rng.matrix(2, n),
             Mat::zeros(2, 2),
             Continuous,
         )

@@ -499,25 +499,7 @@ pub(crate) mod tests {
     use crate::lti::{Continuous, Discrete};
     use nalgebra::dmatrix;
 
-    /// SplitMix64 (Steele, Lea & Flood, "Fast splittable pseudorandom number generators",
-    /// OOPSLA 2014): a tiny seeded generator for test matrices.
-    pub(crate) struct SplitMix(pub(crate) u64);
-    impl SplitMix {
-        pub(crate) fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        /// Uniform in [-1, 1).
-        pub(crate) fn uniform(&mut self) -> f64 {
-            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-        pub(crate) fn matrix(&mut self, r: usize, c: usize) -> Mat {
-            Mat::from_fn(r, c, |_, _| self.uniform())
-        }
-    }
+    pub(crate) use crate::rng::SplitMix;
 
     /// A random matrix with every eigenvalue real part below -`margin`: a dense random matrix with
     /// entries of size 1/sqrt(n) (spectral radius about 0.6 by the circular law) shifted left by its

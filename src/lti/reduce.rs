@@ -468,7 +468,7 @@ mod tests {
         );
         let mut rng = Rng(404);
         for (r, c) in [(1, 1), (5, 3), (3, 5), (12, 12), (7, 1), (1, 6)] {
-            let mut m = rng.mat(r, c);
+            let mut m = rng.matrix(r, c);
             if r > 2 && c > 2 {
                 let col = m.column(0) * 2.0 - m.column(1);
                 m.column_mut(2).copy_from(&col); // rank deficient
@@ -499,16 +499,23 @@ mod tests {
 
     /// Random stable continuous system: A = V (quasi triangular, eigenvalues in the left half plane) V^-1.
     fn random_stable(rng: &mut Rng, n: usize, m: usize, p: usize) -> StateSpace<Continuous> {
-        let mut t = rng.mat(n, n);
+        let mut t = rng.matrix(n, n);
         for j in 0..n {
             for i in j + 1..n {
                 t[(i, j)] = 0.0;
             }
             t[(j, j)] = -0.1 - 3.0 * rng.uniform().abs();
         }
-        let v = Mat::identity(n, n) + rng.mat(n, n) * (0.4 / (n as f64).sqrt());
+        let v = Mat::identity(n, n) + rng.matrix(n, n) * (0.4 / (n as f64).sqrt());
         let a = &v * t * v.clone().try_inverse().unwrap();
-        StateSpace::new(a, rng.mat(n, m), rng.mat(p, n), rng.mat(p, m), Continuous).unwrap()
+        StateSpace::new(
+            a,
+            rng.matrix(n, m),
+            rng.matrix(p, n),
+            rng.matrix(p, m),
+            Continuous,
+        )
+        .unwrap()
     }
 
     /// (s+1)/(s^2+3s+2) = 1/(s+2) (pole-zero cancellation at -1). Its controllable canonical
@@ -545,12 +552,12 @@ mod tests {
         let a = block_diag(&block_diag(&am, &au), &ao);
         let mut b = Mat::zeros(9, 2);
         b.view_mut((0, 0), (4, 2)).copy_from(&bm);
-        b.view_mut((6, 0), (3, 2)).copy_from(&rng.mat(3, 2));
+        b.view_mut((6, 0), (3, 2)).copy_from(&rng.matrix(3, 2));
         let mut c = Mat::zeros(3, 9);
         c.view_mut((0, 0), (3, 4)).copy_from(&cm);
-        c.view_mut((0, 4), (3, 2)).copy_from(&rng.mat(3, 2));
+        c.view_mut((0, 4), (3, 2)).copy_from(&rng.matrix(3, 2));
         let big = StateSpace::new(a, b, c, g.d().clone(), Continuous).unwrap();
-        let tmix = Mat::identity(9, 9) + rng.mat(9, 9) * 0.3;
+        let tmix = Mat::identity(9, 9) + rng.matrix(9, 9) * 0.3;
         let big = big.similarity(&tmix).unwrap();
         let r = minreal(&big, 1e-9).unwrap();
         assert_eq!(r.n_states(), 4);
@@ -740,7 +747,7 @@ mod tests {
                 rng.uniform()
             }
         });
-        let tmix = Mat::identity(11, 11) + rng.mat(11, 11) * 0.2;
+        let tmix = Mat::identity(11, 11) + rng.matrix(11, 11) * 0.2;
         let g = StateSpace::new(a, b, c, gs0.d().clone(), Continuous)
             .unwrap()
             .similarity(&tmix)

@@ -869,23 +869,7 @@ pub(crate) mod tests {
     use super::*;
     use nalgebra::dmatrix;
 
-    /// splitmix64 (Steele, Lea & Flood 2014), seeded; uniform in [-1, 1).
-    pub(crate) struct Rng(pub u64);
-    impl Rng {
-        pub(crate) fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^ (z >> 31)
-        }
-        pub(crate) fn uniform(&mut self) -> f64 {
-            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-        pub(crate) fn mat(&mut self, r: usize, c: usize) -> Mat {
-            Mat::from_fn(r, c, |_, _| self.uniform())
-        }
-    }
+    pub(crate) use crate::rng::SplitMix as Rng;
 
     /// Checks orthogonality of q, the reconstruction and the quasi triangular standard form.
     pub(crate) fn check_schur(a: &Mat, q: &Mat, t: &Mat, tol: f64) {
@@ -1004,7 +988,7 @@ pub(crate) mod tests {
     fn random_matrices_reconstruct_and_keep_the_spectrum() {
         let mut rng = Rng(7);
         for &n in &[2usize, 3, 5, 12, 40] {
-            let a = rng.mat(n, n);
+            let a = rng.matrix(n, n);
             let (q, t) = real_schur(&a);
             check_schur(&a, &q, &t, 1e-12);
             // Independent check (Newton's identities): the power sums of the eigenvalues equal
@@ -1150,7 +1134,7 @@ pub(crate) mod tests {
         let mut rng = Rng(2024);
         for trial in 0..20 {
             let n = 6 + trial % 9;
-            let a = rng.mat(n, n);
+            let a = rng.matrix(n, n);
             let (mut q, mut t) = real_schur(&a);
             let ev0 = eigenvalues_of_schur(&t);
             // Random selection, the same for both members of a pair.
@@ -1191,7 +1175,7 @@ pub(crate) mod tests {
             &[(1.0, 0.0), (-2.0, 0.0), (1.0, 2.0), (-3.0, 0.0)],
             &mut rng,
         );
-        let v = Mat::identity(5, 5) + rng.mat(5, 5) * 0.3;
+        let v = Mat::identity(5, 5) + rng.matrix(5, 5) * 0.3;
         let a = &v * &d * v.clone().try_inverse().unwrap();
         let (mut q, mut t) = real_schur(&a);
         let select: Vec<bool> = eigenvalues_of_schur(&t)
@@ -1238,9 +1222,9 @@ pub(crate) mod tests {
     fn small_sylvester_residuals() {
         let mut rng = Rng(5);
         for (n1, n2) in [(1, 1), (1, 2), (2, 1), (2, 2)] {
-            let t11 = rng.mat(n1, n1) + Mat::identity(n1, n1) * 3.0;
-            let t22 = rng.mat(n2, n2) - Mat::identity(n2, n2) * 3.0;
-            let b = rng.mat(n1, n2);
+            let t11 = rng.matrix(n1, n1) + Mat::identity(n1, n1) * 3.0;
+            let t22 = rng.matrix(n2, n2) - Mat::identity(n2, n2) * 3.0;
+            let b = rng.matrix(n1, n2);
             let (x, s) = small_sylvester(&t11, &t22, &b);
             let r = (&t11 * &x - &x * &t22 - b * s).norm();
             assert!(r < 1e-14, "{n1}x{n2}: residual {r:e}");

@@ -1968,18 +1968,7 @@ mod tests {
     use super::*;
     use nalgebra::dmatrix;
 
-    /// SplitMix64 (Steele, Lea & Flood, OOPSLA 2014), for seeded test signals.
-    struct SplitMix(u64);
-    impl SplitMix {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            (z >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-    }
+    use crate::rng::SplitMix;
 
     fn signals() -> MdfSignals {
         MdfSignals {
@@ -2083,7 +2072,7 @@ mod tests {
                 if k == 0 {
                     0.0
                 } else {
-                    (k as f64 * dt * 3.0).sin() + 0.3 * rng.next()
+                    (k as f64 * dt * 3.0).sin() + 0.3 * rng.uniform()
                 }
             })
             .collect();
@@ -2091,7 +2080,7 @@ mod tests {
         let mut z = nalgebra::DVector::<f64>::zeros(q.n_states());
         let mut out = Vec::with_capacity(steps);
         for k in 0..steps {
-            let u = nalgebra::DVector::from_vec(vec![rng.next(), 0.5 * rng.next()]);
+            let u = nalgebra::DVector::from_vec(vec![rng.uniform(), 0.5 * rng.uniform()]);
             let mut full_u = nalgebra::DVector::<f64>::zeros(3);
             full_u[0] = u[0];
             full_u[1] = u[1];
