@@ -2,15 +2,18 @@
 //! step (plant 76 x 76, outputs 8 x 76, MDF rows 1 x 30, ...) times a block of up to 32 state columns.
 //!
 //! Why not nalgebra's `gemm` (matrixmultiply): at these sizes it spent more time packing operands and
-//! allocating packing buffers than multiplying, and its tiny products (1 x 30 times 30 x 32: 0.7 GFLOP/s)
-//! dominated a step with MDFs. This kernel reads the column-major operands in place, keeps a 24 x 4 (f64) or
-//! 32 x 4 (f32) tile of the result in registers, and is compiled for AVX-512 and AVX2 + FMA with run-time selection
-//! (`multiversion`), plain code elsewhere.
+//! allocating packing buffers than multiplying, and its tiny products (1 x 30 times 30 x 32:
+//! 0.7 GFLOP/s) dominated a step with MDFs (BENCHMARKS.md). This kernel reads the column-major operands
+//! in place, keeps a 24 x 4 (f64) or 32 x 4 (f32) tile of the result in registers, and is compiled for
+//! AVX-512 and for AVX2 + FMA with run-time selection (`multiversion`); elsewhere it is plain code
+//! (on x86 CPUs without FMA, older than 2013, `mul_add` is a slow library call there).
 //!
 //! Every result element is `fma(a[i][k-1], x[k-1], ... fma(a[i][0], x[0], 0))` in the order of k (for
-//! matrices of fewer than 4 rows: 8 interleaved partial sums of that form, added pairwise), then added to
-//! `out` when accumulating, whatever the tile it falls in: a column's result does not depend on which
-//! other columns share the block, so a run gives the same bits in any block (and so in any shard).
+//! matrices of fewer than 4 rows: 8 interleaved partial sums of that form, added pairwise), then added
+//! to `out` when accumulating, whatever the tile it falls in: a column's result does not depend on which
+//! other columns share the block, so a run gives the same bits in any block (and so in any shard). FMA
+//! is exactly rounded and lanes are independent, so the vector width chosen at run time does not change
+//! the bits either.
 
 use multiversion::multiversion;
 
