@@ -32,7 +32,8 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     fn of(v: f64) -> Self;
     /// To f64.
     fn f64(self) -> f64;
-    /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous): [`super::dense`].
+    /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous slices of sizes m x n,
+    /// m x k, k x n): the engine's own kernel (`engine/dense.rs`), bit-identical per column.
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
     /// State entries smaller in magnitude than this are set to zero after every update (0: never).
     ///
@@ -40,7 +41,7 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     /// (below 1.2e-38) within seconds of simulated time; x86 cores take a microcode assist on every
     /// multiply with a subnormal operand, which made the f32 path slower than f64 (BENCHMARKS.md).
     /// 1e-30 is 23 orders of magnitude below f32's resolution of any state of order one, so the flush
-    /// changes no result; f64 needs none (its subnormals start at 2.2e-308).
+    /// changes no reported figure; f64 needs none (its subnormals start at 2.2e-308).
     const FLUSH_BELOW: Self;
 }
 

@@ -15,8 +15,9 @@
 //!   storage buffers, structure of arrays (`row * n_cols + column`: coalesced).
 //! - The time loop is cut into dispatches of a bounded number of steps (see [`steps_per_dispatch`]):
 //!   Mesa's software drivers silently stop any invocation after 65,535 loop iterations in total
-//!   (DESIGN.md §5.1), and real GPUs' watchdogs dislike long dispatches. All dispatches of a chunk go
-//!   into one command buffer; peaks, statuses and selected cases are accumulated on the device and read
+//!   (DESIGN.md §5.1), and real GPUs' watchdogs dislike long dispatches. A chunk's dispatches go to the
+//!   queue in up to 50 command buffers, two in flight, so that the host can report progress without
+//!   leaving the device idle; peaks, statuses and selected cases are accumulated on the device and read
 //!   back once per chunk.
 //! - Batches whose state does not fit one storage binding (`max_storage_buffer_binding_size`, 128 MiB
 //!   on the software drivers) are chunked over runs.
