@@ -19,7 +19,12 @@ log "agreement tests"
 GUSTSWEEP_REQUIRE_GPU=1 timeout 120 $B/gpu-test --include-ignored --nocapture --test-threads 1 >"$OUT/gpu-test.log" 2>&1
 log "gpu-test rc $?"; grep -E "scenario-steps/s|test result|FAILED|panicked" "$OUT/gpu-test.log" | tee -a "$OUT/summary.txt"
 # 2. The main job and the large set on both backends; result files compared with the stated tolerances.
-sw() { local name=$1; shift; /usr/bin/time -f "$name: %e s wall" $B/sweep "$@" --quiet --out "$OUT/$name" 2>>"$OUT/summary.txt"; }
+sw() {
+  local name=$1; shift
+  local t0=$EPOCHREALTIME rc
+  $B/sweep "$@" --quiet --out "$OUT/$name" 2>>"$OUT/summary.txt"; rc=$?
+  awk -v n="$name" -v rc="$rc" -v a="$t0" -v b="$EPOCHREALTIME" 'BEGIN { printf "%s: rc %d, %.2f s wall\n", n, rc, b - a }' >>"$OUT/summary.txt"
+}
 sw main_gpu --hgust 4..20 --cases all --backend gpu
 sw main_cpu --hgust 4..20 --cases all --backend cpu
 sw large_gpu --scenario scenarios/large.toml --backend gpu
