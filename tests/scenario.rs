@@ -120,6 +120,19 @@ fn fuel_burn_file_has_ramps_and_intermediate_masses() {
     s.check_against_bundle(&bundle(true)).unwrap();
 }
 
+/// The throughput batch of BENCHMARKS.md: 65,536 scenarios of 101 steps, valid against the bundle.
+#[test]
+fn throughput_file_has_65536_short_scenarios() {
+    let s = spec_from("throughput-65536.toml");
+    assert_eq!(
+        (s.hgust_m.len(), s.amplitudes.len(), s.masses.len()),
+        (1024, 4, 16)
+    );
+    assert_eq!(expand(&s, AIRSPEED).len(), 65_536);
+    assert_eq!(s.n_steps(AIRSPEED), 100);
+    s.check_against_bundle(&bundle(true)).unwrap();
+}
+
 #[test]
 fn large_file_has_at_least_4096_scenarios_and_shards_cleanly() {
     let s = spec_from("large.toml");
