@@ -157,6 +157,13 @@ fn gpu_backend_writes_the_cpu_results_within_tolerance() {
         for (grow, crow) in gr.iter().zip(&cr) {
             for ((name, gv), cv) in gh.iter().zip(grow).zip(crow) {
                 match (gv.parse::<f64>(), cv.parse::<f64>()) {
+                    // Flagged rows carry NaN reductions on both backends.
+                    (Ok(a), Ok(b)) if a.is_nan() || b.is_nan() => {
+                        assert!(
+                            a.is_nan() && b.is_nan(),
+                            "{file} {name}: gpu {a} vs cpu {b}"
+                        );
+                    }
                     // A reduction is 100 (1 - cl / ol): two peaks each within 1e-3 move it by at most
                     // 0.2 percentage points.
                     (Ok(a), Ok(b)) if name == "reduction_pct" => {
