@@ -298,6 +298,24 @@ pub(crate) fn jacobi_svd(m: &Mat) -> (Mat, Vec<f64>, Mat) {
     (u, s, vs)
 }
 
+/// Largest singular value of a complex matrix E = Er + i Ei: the real matrix [Er -Ei; Ei Er] has
+/// the singular values of E, each twice. A row or column is its own Euclidean norm.
+pub(crate) fn sigma_max(e: &nalgebra::DMatrix<Complex<f64>>) -> f64 {
+    let (p, m) = e.shape();
+    if p == 1 || m == 1 {
+        return e.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    }
+    let big = Mat::from_fn(2 * p, 2 * m, |i, j| {
+        let z = e[(i % p, j % m)];
+        match (i < p, j < m) {
+            (true, true) | (false, false) => z.re,
+            (true, false) => -z.im,
+            (false, true) => z.im,
+        }
+    });
+    jacobi_svd(&big).1.first().copied().unwrap_or(0.0)
+}
+
 /// Mutable slices of columns `p < q` of a column-major matrix.
 fn two_columns(m: &mut Mat, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
     let ld = m.nrows();
@@ -407,21 +425,6 @@ mod tests {
         ws.iter()
             .map(|&w| sigma_max(&(response(g1, w) - response(g2, w))))
             .fold(0.0, f64::max)
-    }
-
-    /// Largest singular value of a complex matrix E = Er + i Ei: the real matrix
-    /// [Er -Ei; Ei Er] has the singular values of E, each twice.
-    fn sigma_max(e: &DMatrix<Complex<f64>>) -> f64 {
-        let (p, m) = e.shape();
-        let big = Mat::from_fn(2 * p, 2 * m, |i, j| {
-            let z = e[(i % p, j % m)];
-            match (i < p, j < m) {
-                (true, true) | (false, false) => z.re,
-                (true, false) => -z.im,
-                (false, true) => z.im,
-            }
-        });
-        jacobi_svd(&big).1.first().copied().unwrap_or(0.0)
     }
 
     /// One-sided Jacobi SVD: [3 0; 4 5] has A^T A = [25 20; 20 25] with eigenvalues 45 and 5, so

@@ -91,7 +91,7 @@
 
 use crate::lti::discretize::{foh_matrices, zoh_matrices};
 use crate::lti::norms::hinf_norm;
-use crate::lti::reduce::{balred, hankel_singular_values, jacobi_svd};
+use crate::lti::reduce::{balred, hankel_singular_values, jacobi_svd, sigma_max};
 use crate::lti::riccati::dlqr;
 use crate::lti::{Continuous, Discrete, LtiError, Mat, StateSpace};
 use nalgebra::{Complex, DMatrix};
@@ -565,23 +565,6 @@ pub fn frequency_grid(dt: f64, n: usize) -> Vec<f64> {
     (0..n)
         .map(|k| (lo + (hi - lo) * k as f64 / (n - 1) as f64).exp())
         .collect()
-}
-
-/// Largest singular value of a complex matrix (via the real embedding [[Re, -Im], [Im, Re]]).
-fn sigma_max(e: &DMatrix<C64>) -> f64 {
-    let (p, m) = e.shape();
-    if p == 1 || m == 1 {
-        return e.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
-    }
-    let big = Mat::from_fn(2 * p, 2 * m, |i, j| {
-        let z = e[(i % p, j % m)];
-        match (i < p, j < m) {
-            (true, true) | (false, false) => z.re,
-            (true, false) => -z.im,
-            (false, true) => z.im,
-        }
-    });
-    jacobi_svd(&big).1.first().copied().unwrap_or(0.0)
 }
 
 /// Peak gain on the grid of a sequence of frequency responses, ignoring non-finite points.
