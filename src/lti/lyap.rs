@@ -63,6 +63,26 @@ impl RealSchur {
         Ok(Self { u, t })
     }
 
+    /// As [`RealSchur::new`], falling back to the crate's LAPACK dlahqr port
+    /// (`schur::try_real_schur`) when nalgebra's iteration stalls (seen on GLA design loops with
+    /// repeated modes). Opt-in: callers whose results were established with nalgebra's form keep
+    /// `new`, whose failure they handle.
+    pub(crate) fn new_with_fallback(a: &Mat, what: &'static str) -> Result<Self, LtiError> {
+        match Self::new(a, what) {
+            Ok(s) => Ok(s),
+            Err(e) => {
+                let (u, mut t) = super::schur::try_real_schur(a).map_err(|_| e)?;
+                let n = t.nrows();
+                for j in 0..n {
+                    for i in j + 2..n {
+                        t[(i, j)] = 0.0;
+                    }
+                }
+                Ok(Self { u, t })
+            }
+        }
+    }
+
     /// Eigenvalues read off the diagonal blocks of T.
     pub(crate) fn eigenvalues(&self) -> Vec<Complex<f64>> {
         let mut out = Vec::with_capacity(self.t.nrows());

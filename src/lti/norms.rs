@@ -175,6 +175,7 @@ fn hinf_continuous(
     d: &Mat,
     sch: &RealSchur,
     rel_tol: f64,
+    fallback: bool,
 ) -> Result<HinfNorm, LtiError> {
     if a.nrows() == 0 {
         return Ok(HinfNorm {
@@ -217,8 +218,15 @@ fn hinf_continuous(
         let h = hamiltonian(a, b, c, d, gamma)
             .ok_or(LtiError::Singular("H-infinity: gamma^2 I - D^T D"))?;
         let hn = h.norm();
-        let eig =
-            RealSchur::new(&h, "real Schur form of the H-infinity Hamiltonian")?.eigenvalues();
+        let what = "real Schur form of the H-infinity Hamiltonian";
+        let eig = if fallback {
+            match RealSchur::new(&h, what) {
+                Ok(sch) => sch.eigenvalues(),
+                Err(_) => super::freq::eigenvalues(&h)?,
+            }
+        } else {
+            RealSchur::new(&h, what)?.eigenvalues()
+        };
         // Eigenvalues within rounding of the imaginary axis. A spurious one (a lightly damped
         // eigenvalue) only costs an evaluation: the midpoint test below rejects it.
         let mut ws: Vec<f64> = eig
@@ -284,7 +292,7 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
     check_tol(rel_tol)?;
     let sch = stable_schur(sys, "H-infinity")?;
     match sys.time().sample_time() {
-        None => hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol),
+        None => hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol, false),
         Some(dt) => {
             let n = sys.n_states();
             let id = Mat::identity(n, n);
@@ -297,7 +305,7 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
             let cc = sys.c() * &m * s2;
             let dc = sys.d() - sys.c() * &m * sys.b();
             let sch_c = RealSchur::new(&ac, "real Schur form of the bilinear-transformed A")?;
-            let h = hinf_continuous(&ac, &bc, &cc, &dc, &sch_c, rel_tol)?;
+            let h = hinf_continuous(&ac, &bc, &cc, &dc, &sch_c, rel_tol, false)?;
             // e^(j theta) <-> j tan(theta / 2); atan(inf) = pi / 2 gives the Nyquist frequency.
             Ok(HinfNorm {
                 value: h.value,
@@ -305,6 +313,26 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
             })
         }
     }
+}
+
+/// [`hinf_norm`] of a stable continuous system whose Schur forms (of A and of the Hamiltonians)
+/// fall back to the crate's own QR iterations where nalgebra's stall: for the structured synthesis,
+/// which evaluates thousands of closed loops and must not lose one to a stalled iteration. Not
+/// used where a caller handles the failure itself (the MDF synthesis falls back to a grid peak,
+/// which is the more accurate figure for its near-zero residual systems).
+pub fn hinf_norm_fallback(
+    sys: &StateSpace<crate::lti::Continuous>,
+    rel_tol: f64,
+) -> Result<HinfNorm, LtiError> {
+    check_tol(rel_tol)?;
+    let sch = RealSchur::new_with_fallback(sys.a(), "real Schur form of A")?;
+    if let Some(l) = sch.eigenvalues().into_iter().find(|l| l.re >= 0.0) {
+        return Err(LtiError::Precondition(format!(
+            "H-infinity norm needs a stable system, but A has the eigenvalue {} {:+}i",
+            l.re, l.im
+        )));
+    }
+    hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol, true)
 }
 
 /// H2 norm of a stable system: `sqrt(trace(C Wc C^T))` in continuous time (requires `D = 0`,
