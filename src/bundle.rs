@@ -318,6 +318,8 @@ pub struct Bundle {
     pub evaluator: EvaluatorParams,
     /// Switching parameters.
     pub switching: SwitchingParams,
+    /// One controller for every case (the robust baseline beside MMAC; `--controller robust`).
+    pub robust_controller: Option<System>,
     /// Provenance.
     pub provenance: Provenance,
 }
@@ -343,6 +345,8 @@ struct BundleIn {
     evaluator: EvaluatorParams,
     #[serde(default)]
     switching: SwitchingParams,
+    #[serde(default)]
+    robust_controller: Option<SystemIn>,
     #[serde(default)]
     provenance: Provenance,
 }
@@ -658,6 +662,48 @@ fn ss_json<T: crate::lti::TimeDomain>(s: &StateSpace<T>) -> J {
     ])
 }
 
+/// Controller inputs are measured outputs, its outputs exactly the commands.
+fn check_controller(k: &System, at: &str) -> Result<(), BundleError> {
+    let at = at.to_string();
+    for n in k.inputs() {
+        if !MEASURED_OUTPUTS.contains(&n.as_str()) {
+            return Err(BundleError::UnknownSignal {
+                system: at,
+                kind: "input",
+                name: n.clone(),
+                allowed: format!(
+                    "controller inputs are measured outputs: {}",
+                    MEASURED_OUTPUTS.join(", ")
+                ),
+            });
+        }
+    }
+    for n in k.outputs() {
+        if !COMMANDS.contains(&n.as_str()) {
+            return Err(BundleError::UnknownSignal {
+                system: at,
+                kind: "output",
+                name: n.clone(),
+                allowed: format!(
+                    "controller outputs are exactly the commands {}",
+                    COMMANDS.join(", ")
+                ),
+            });
+        }
+    }
+    if k.n_outputs() != COMMANDS.len() {
+        return Err(sys_err(
+            &at,
+            format!(
+                "a controller has exactly the outputs {} (any order), got [{}]",
+                COMMANDS.join(", "),
+                k.outputs().join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn system_json(s: &System) -> J {
     both!(s, x => ss_json(x))
 }
@@ -834,6 +880,10 @@ impl Bundle {
             mass_grid,
             evaluator: raw.evaluator,
             switching: raw.switching,
+            robust_controller: raw
+                .robust_controller
+                .map(|s| system_from_json(s, "robust_controller"))
+                .transpose()?,
             provenance: raw.provenance,
         };
         b.validate()?;
@@ -932,6 +982,10 @@ impl Bundle {
                     ("zeta", J::Num(s.zeta)),
                     ("initial_case", J::Int(s.initial_case as u64)),
                 ]),
+            ),
+            (
+                "robust_controller",
+                self.robust_controller.as_ref().map_or(J::Null, system_json),
             ),
             ("provenance", J::Obj(prov)),
             ("cases", cases),
@@ -1143,44 +1197,11 @@ impl Bundle {
                 }
             }
             if let Some(k) = &c.controller {
-                let at = format!("cases[{i}].controller");
-                for n in k.inputs() {
-                    if !MEASURED_OUTPUTS.contains(&n.as_str()) {
-                        return Err(BundleError::UnknownSignal {
-                            system: at,
-                            kind: "input",
-                            name: n.clone(),
-                            allowed: format!(
-                                "controller inputs are measured outputs: {}",
-                                MEASURED_OUTPUTS.join(", ")
-                            ),
-                        });
-                    }
-                }
-                for n in k.outputs() {
-                    if !COMMANDS.contains(&n.as_str()) {
-                        return Err(BundleError::UnknownSignal {
-                            system: at,
-                            kind: "output",
-                            name: n.clone(),
-                            allowed: format!(
-                                "controller outputs are exactly the commands {}",
-                                COMMANDS.join(", ")
-                            ),
-                        });
-                    }
-                }
-                if k.n_outputs() != COMMANDS.len() {
-                    return Err(sys_err(
-                        &at,
-                        format!(
-                            "a controller has exactly the outputs {} (any order), got [{}]",
-                            COMMANDS.join(", "),
-                            k.outputs().join(", ")
-                        ),
-                    ));
-                }
+                check_controller(k, &format!("cases[{i}].controller"))?;
             }
+        }
+        if let Some(k) = &self.robust_controller {
+            check_controller(k, "robust_controller")?;
         }
         // Parameters (paper Eq. 19: alpha >= 0, beta > 0, lambda > 0).
         let e = &self.evaluator;

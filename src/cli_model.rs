@@ -156,6 +156,7 @@ fn single_plant_bundle(
         }],
         evaluator: EvaluatorParams::default(),
         switching: SwitchingParams::default(),
+        robust_controller: None,
         provenance: Provenance {
             generator: format!(
                 "gustsweep {} sweep model --export",

@@ -530,6 +530,8 @@ pub enum ControllerMode {
     Mmac,
     /// One controller (0-based design case index) whatever the mass.
     Fixed(usize),
+    /// The bundle's robust controller (designed over all cases at once) whatever the mass.
+    Robust,
 }
 
 impl ControllerMode {
@@ -539,6 +541,7 @@ impl ControllerMode {
             ControllerMode::OpenLoop => "open-loop".to_string(),
             ControllerMode::Matched => "matched".to_string(),
             ControllerMode::Mmac => "mmac".to_string(),
+            ControllerMode::Robust => "robust".to_string(),
             ControllerMode::Fixed(i) => {
                 format!(
                     "fixed:{}",
@@ -590,6 +593,7 @@ fn parse_controllers_as(
             "open-loop" => ControllerMode::OpenLoop,
             "matched" => ControllerMode::Matched,
             "mmac" => ControllerMode::Mmac,
+            "robust" => ControllerMode::Robust,
             _ => {
                 if let Some(c) = it.strip_prefix("fixed:") {
                     let i = find_case(c, case_labels).ok_or_else(|| {
@@ -608,7 +612,7 @@ fn parse_controllers_as(
                     return Err(parse_err(
                         what,
                         s,
-                        format!("unknown controller mode '{it}'; modes are open-loop, matched, mmac, fixed:<case>"),
+                        format!("unknown controller mode '{it}'; modes are open-loop, matched, mmac, robust, fixed:<case>"),
                     ));
                 }
             }
@@ -638,7 +642,8 @@ pub fn default_controllers(has_controller: &[bool], has_mdf: &[bool]) -> Vec<Con
 }
 
 /// Refuses modes that need controllers or MDFs the bundle lacks, with a message saying which cases
-/// miss what. `case_labels`, `has_controller` and `has_mdf` are per design case.
+/// miss what. `case_labels`, `has_controller` and `has_mdf` are per design case; `has_controller`
+/// may have one more entry: whether the bundle has a robust controller (`robust` needs it).
 pub fn check_modes_available(
     modes: &[ControllerMode],
     case_labels: &[String],
@@ -679,6 +684,17 @@ pub fn check_modes_available(
                             mq.join(", ")
                         )));
                     }
+                }
+            }
+            ControllerMode::Robust => {
+                if !has_controller
+                    .get(case_labels.len())
+                    .copied()
+                    .unwrap_or(false)
+                {
+                    return Err(unavailable(format!(
+                        "the bundle has no robust controller; {hint}"
+                    )));
                 }
             }
             ControllerMode::Fixed(i) => {
@@ -1276,11 +1292,12 @@ impl SweepSpec {
                 ));
             }
         }
-        let has_k: Vec<bool> = bundle
+        let mut has_k: Vec<bool> = bundle
             .cases
             .iter()
             .map(|c| c.controller.is_some())
             .collect();
+        has_k.push(bundle.robust_controller.is_some());
         let has_q: Vec<bool> = bundle.cases.iter().map(|c| c.mdf.is_some()).collect();
         check_modes_available(&self.run_modes(), &labels, &has_k, &has_q)
     }

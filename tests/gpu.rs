@@ -260,6 +260,7 @@ fn bundle(v: Variant) -> Bundle {
             .collect(),
         evaluator: EvaluatorParams::default(),
         switching: SwitchingParams::default(),
+        robust_controller: None,
         provenance: Provenance::default(),
     };
     b.validate().expect("valid bundle");
