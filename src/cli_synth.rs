@@ -58,8 +58,15 @@ pub struct DetectArgs {
 /// Runs `sweep synth`.
 pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
     crate::cli::check_file_writable(&a.out)?;
-    let (b, syn) = crate::synth::synthesize_reference_bundle()
-        .map_err(|e| CliError::Runtime(e.to_string()))?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let t0 = std::time::Instant::now();
+    let quiet = a.quiet;
+    let (b, syn, gla) = crate::synth::synthesize_reference_bundle(threads, &|m| {
+        if !quiet {
+            eprintln!("{m}");
+        }
+    })
+    .map_err(|e| CliError::Runtime(e.to_string()))?;
     let sha = b
         .save(&a.out)
         .map_err(|e| CliError::Runtime(e.to_string()))?;
@@ -73,7 +80,21 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
                 d.r_ii_reduced.unwrap_or(d.r_ii_full) / d.r_ij_min
             );
         }
-        eprintln!("wrote {} (sha256 {sha})", a.out.display());
+        for d in gla.cases.iter().chain(std::iter::once(&gla.robust)) {
+            eprintln!(
+                "GLA {}: f = {:.3} ({} starts, {} iterations, {:.1} s)",
+                d.label,
+                d.f,
+                d.starts,
+                d.iterations,
+                d.elapsed.as_secs_f64()
+            );
+        }
+        eprintln!(
+            "synthesis {:.1} s on {threads} threads; wrote {} (sha256 {sha})",
+            t0.elapsed().as_secs_f64(),
+            a.out.display()
+        );
     }
     Ok(())
 }

@@ -80,7 +80,14 @@ fn static_tip_acceleration_feedback_reproduces_the_prototype_reductions() {
 /// match it within 0.5 % of the peak.
 #[test]
 fn wrbm_history_matches_an_independent_fine_step_simulation() {
-    let b = reference();
+    // The reference bundle's controllers are dynamic H-infinity designs; this check of the sampled-data
+    // stepping uses the static law of NOTE.md §1.10 on the 300 g case, which the loop below can hold
+    // exactly between samples.
+    let mut bundle = reference().clone();
+    bundle.cases[1].controller = Some(System::Continuous(
+        gustsweep::synth::static_az_feedback(gustsweep::synth::STATIC_AZ_GAIN).unwrap(),
+    ));
+    let b = &bundle;
     let case = &b.cases[1];
     let (dt, dur, t_gust) = (2e-3, 3.0, 0.5);
     let runs = [run(8.0, case.tip_mass_kg, mode::MATCHED)];

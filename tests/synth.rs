@@ -35,7 +35,9 @@ fn sys_close(name: &str, a: &System, b: &System) {
 fn embedded_reference_bundle_is_current() {
     let embedded =
         gustsweep::synth::reference_bundle().expect("embedded bundle loads and validates");
-    let (fresh, syn) = gustsweep::synth::synthesize_reference_bundle().expect("synthesis");
+    // Plants and MDFs are recomputed here (seconds); the GLA controllers take minutes to design and are
+    // checked against the acceptance criteria instead (tests/gla.rs).
+    let (fresh, syn) = gustsweep::synth::reference_bundle_with_mdfs().expect("synthesis");
     assert_eq!(embedded.name, fresh.name);
     assert_eq!(embedded.cases.len(), 3);
     assert_eq!(embedded.mass_grid.len(), fresh.mass_grid.len());
@@ -54,12 +56,13 @@ fn embedded_reference_bundle_is_current() {
             e.mdf.as_ref().unwrap(),
             f.mdf.as_ref().unwrap(),
         );
-        sys_close(
-            &format!("cases[{i}].controller"),
-            e.controller.as_ref().unwrap(),
-            f.controller.as_ref().unwrap(),
-        );
+        let k = e.controller.as_ref().expect("embedded controller");
+        assert_eq!(k.n_states(), 10, "cases[{i}].controller order");
     }
+    assert!(
+        embedded.robust_controller.is_some(),
+        "embedded robust controller"
+    );
     // The reduced filters meet the bound of the synthesis (issue 5): ||R_ii|| <= 1e-3 min_j ||R_ij||.
     for d in &syn.designs {
         let r_ii = d.r_ii_reduced.unwrap_or(d.r_ii_full);
