@@ -63,6 +63,10 @@ enum Command {
     Synth(crate::cli_synth::SynthArgs),
     /// Model detection analysis: Fig. 9 gap matrix (--gap), Fig. 10 histories and the detection study.
     Detect(crate::cli_synth::DetectArgs),
+    /// Structured (fixed-order) H-infinity synthesis of a generalised plant given as JSON.
+    Hinf(crate::cli_gla::HinfArgs),
+    /// The bundle's GLA controllers on the full-order plants: Fig. 12 data, objectives, robustness.
+    Gla(crate::cli_gla::GlaArgs),
 }
 
 #[derive(Args, Debug)]
@@ -160,6 +164,8 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
         Some(Command::Merge(a)) => run_merge(&a),
         Some(Command::Synth(a)) => crate::cli_synth::run_synth(&a),
         Some(Command::Detect(a)) => crate::cli_synth::run_detect(&a),
+        Some(Command::Hinf(a)) => crate::cli_gla::run_hinf(&a),
+        Some(Command::Gla(a)) => crate::cli_gla::run_gla(&a),
         None => run_sweep(&cli.sweep),
     };
     match result {
@@ -219,6 +225,9 @@ fn mode_code(m: &ControllerMode) -> (u32, usize) {
         ControllerMode::Matched => (mode::MATCHED, 0),
         ControllerMode::Mmac => (mode::MMAC, 0),
         ControllerMode::Fixed(c) => (mode::FIXED, *c),
+        // Run as `matched` on a copy of the bundle whose every case holds the robust controller
+        // (see `run_sweep`): the engines need no mode of their own for it.
+        ControllerMode::Robust => (mode::MATCHED, 0),
     }
 }
 
@@ -371,9 +380,11 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
     if a.threads == Some(0) {
         return Err(CliError::bad("--threads must be at least 1"));
     }
-    let spec = cli
-        .over(file)
-        .build(labels.len(), scenario::default_controllers(&has_k, &has_q));
+    let mut defaults = scenario::default_controllers(&has_k, &has_q);
+    if bundle.robust_controller.is_some() && defaults.len() > 1 {
+        defaults.push(ControllerMode::Robust);
+    }
+    let spec = cli.over(file).build(labels.len(), defaults);
     spec.validate().map_err(CliError::bad)?;
     spec.check_timing(bundle.airspeed_mps)
         .map_err(CliError::bad)?;
@@ -518,16 +529,37 @@ fn progress_thread(
 
 fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
     let p = plan(a)?;
-    let batch = build_batch(&p.bundle, &p.runs, &p.sim).map_err(CliError::bad)?;
+    // Robust-controller runs go into a second batch on a copy of the bundle whose every case holds
+    // the robust controller; the rest into the main batch. Outputs are put back in run order.
+    let is_robust: Vec<bool> = p
+        .run_of
+        .iter()
+        .map(|(_, m)| *m == ControllerMode::Robust)
+        .collect();
+    let main_idx: Vec<usize> = (0..p.runs.len()).filter(|&i| !is_robust[i]).collect();
+    let rob_idx: Vec<usize> = (0..p.runs.len()).filter(|&i| is_robust[i]).collect();
+    let pick = |idx: &[usize]| -> Vec<RunSpec> { idx.iter().map(|&i| p.runs[i]).collect() };
+    let batch = build_batch(&p.bundle, &pick(&main_idx), &p.sim).map_err(CliError::bad)?;
+    let robust_batch = if rob_idx.is_empty() {
+        None
+    } else {
+        let mut rb = p.bundle.clone();
+        let k = rb.robust_controller.clone();
+        for c in &mut rb.cases {
+            c.controller.clone_from(&k);
+            c.mdf = None;
+        }
+        Some(build_batch(&rb, &pick(&rob_idx), &p.sim).map_err(CliError::bad)?)
+    };
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let history_runs: Vec<usize> = p
-        .run_of
-        .iter()
-        .enumerate()
-        .filter(|(_, (si, _))| p.histories.contains(&p.scenarios[*si].id))
-        .map(|(ri, _)| ri)
+    let wants_history = |ri: &usize| p.histories.contains(&p.scenarios[p.run_of[*ri].0].id);
+    let history_main: Vec<usize> = (0..main_idx.len())
+        .filter(|j| wants_history(&main_idx[*j]))
+        .collect();
+    let history_rob: Vec<usize> = (0..rob_idx.len())
+        .filter(|j| wants_history(&rob_idx[*j]))
         .collect();
     let precision_req = a.precision.unwrap_or(Precision::F64);
     let backend = crate::engine::select_backend(a.backend, a.quiet).map_err(CliError::bad)?;
@@ -541,7 +573,40 @@ fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
         ..CpuBackend::default()
     };
     let result =
-        crate::engine::run_backend(&backend, &cpu, &batch, precision_req, &history_runs, &done);
+        crate::engine::run_backend(&backend, &cpu, &batch, precision_req, &history_main, &done)
+            .and_then(|(o, mut h, used)| {
+                for hh in &mut h {
+                    hh.run = main_idx[hh.run];
+                }
+                let Some(rb) = &robust_batch else {
+                    return Ok((o, h, used));
+                };
+                let (ro, rh, _) = crate::engine::run_backend(
+                    &backend,
+                    &cpu,
+                    rb,
+                    precision_req,
+                    &history_rob,
+                    &done,
+                )?;
+                let mut all = vec![None; p.runs.len()];
+                for (j, v) in o.into_iter().enumerate() {
+                    all[main_idx[j]] = Some(v);
+                }
+                for (j, v) in ro.into_iter().enumerate() {
+                    all[rob_idx[j]] = Some(v);
+                }
+                for mut hh in rh {
+                    hh.run = rob_idx[hh.run];
+                    h.push(hh);
+                }
+                h.sort_by_key(|hh| hh.run);
+                Ok((
+                    all.into_iter().map(|v| v.expect("every run ran")).collect(),
+                    h,
+                    used,
+                ))
+            });
     stop.store(true, Ordering::Relaxed);
     if let Some(b) = bar {
         let _ = b.join();
@@ -578,7 +643,7 @@ fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
             } else {
                 f64::NAN
             },
-            case_selected_at_gust: if o.case_at_gust == NO_CASE {
+            case_selected_at_gust: if o.case_at_gust == NO_CASE || *m == ControllerMode::Robust {
                 String::new()
             } else {
                 labels
@@ -618,7 +683,7 @@ fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
         })
         .collect();
     let steps = u64::from(batch.header.n_steps);
-    let run_steps = batch.run_steps();
+    let run_steps = batch.run_steps() + robust_batch.as_ref().map_or(0, |b| b.run_steps());
     let info = RunInfo {
         version: env!("CARGO_PKG_VERSION").to_string(),
         bundle_name: p.bundle.name.clone(),

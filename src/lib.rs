@@ -7,6 +7,7 @@
 
 pub mod bundle;
 pub mod cli;
+mod cli_gla;
 mod cli_model;
 mod cli_synth;
 pub mod detect;
