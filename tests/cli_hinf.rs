@@ -108,3 +108,53 @@ fn gla_report_writes_its_files() {
     let obj = std::fs::read_to_string(dir.path().join("out/gla_objectives.csv")).unwrap();
     assert_eq!(obj.lines().count(), 1 + 3 + 3, "{obj}");
 }
+
+/// The main job on the embedded bundle (issue 10 acceptance): distinct `matched` and `robust`
+/// reductions, `matched` at least 20 % on every case, `mmac` within 1 point of `matched` once the
+/// switching has converged (gust at 15 s), and a `robust` row per scenario.
+#[test]
+fn main_job_reports_matched_mmac_and_robust() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = sweep(
+        &[
+            "--hgust",
+            "4..20",
+            "--cases",
+            "all",
+            "--out",
+            "out",
+            "--quiet",
+            "--threads",
+            "2",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut r = csv::Reader::from_path(dir.path().join("out/envelope.csv")).unwrap();
+    let head: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let col = |n: &str| head.iter().position(|h| h == n).unwrap();
+    let (im, ic, ir) = (
+        col("mass_trajectory"),
+        col("controller"),
+        col("reduction_pct"),
+    );
+    let rows: Vec<Vec<String>> = r
+        .records()
+        .map(|x| x.unwrap().iter().map(String::from).collect())
+        .collect();
+    let red = |m: &str, c: &str| -> f64 {
+        rows.iter()
+            .find(|x| x[im] == m && x[ic] == c)
+            .unwrap_or_else(|| panic!("{m} {c}"))[ir]
+            .parse()
+            .unwrap()
+    };
+    for m in ["450g", "300g", "150g"] {
+        let (k, q, rb) = (red(m, "matched"), red(m, "mmac"), red(m, "robust"));
+        assert!(k >= 20.0, "{m}: matched {k}");
+        assert!((k - q).abs() <= 1.0, "{m}: matched {k} vs mmac {q}");
+        assert!(rb > 10.0, "{m}: robust {rb}");
+    }
+    // The case controllers are distinct designs: the 300 g one is not the robust law.
+    assert!((red("300g", "matched") - red("300g", "robust")).abs() > 1.0);
+}
