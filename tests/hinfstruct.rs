@@ -419,3 +419,35 @@ fn fallback_norm_equals_the_plain_norm_where_both_work() {
         assert_eq!(h.omega_rad_s, g.omega_rad_s);
     }
 }
+
+#[test]
+fn damping_gradient_matches_finite_differences() {
+    use gustsweep::synth::hinfstruct::DampingConstraint;
+    // The norm channel scaled down so that the damping objective is the active one.
+    let mut chs = channel(ac15());
+    chs[0].scale = 1e-9;
+    let opts = Options {
+        order: 2,
+        feedthrough: true,
+        damping: Some(DampingConstraint {
+            min_ratio: 0.9,
+            omega_min_rad_s: 0.0,
+            omega_max_rad_s: 1e3,
+            channels: vec![],
+            power: 4.0,
+        }),
+        ..Options::default()
+    };
+    let mut rng = SplitMix(17);
+    for _ in 0..200 {
+        let k = random_controller(2, 3, 2, true, &mut rng, 1.0);
+        let (f, _) = objective_and_gradient(&chs, &k, &opts).unwrap();
+        if !(f.is_finite() && f > 1e-3) {
+            continue;
+        }
+        let (_, worst) = fd_check(&chs, &k, &opts);
+        assert!(worst < 1e-5, "relative gradient error {worst} (f {f})");
+        return;
+    }
+    panic!("no seeded controller with an oscillatory closed-loop pole");
+}

@@ -542,6 +542,27 @@ fn eigvecs(a: &Mat, lambda: C64) -> Option<(Vec<C64>, Vec<C64>)> {
     Some((x.iter().copied().collect(), y.iter().copied().collect()))
 }
 
+/// Sensitivity of a simple eigenvalue `lambda` of `a + b2 K~ c2` to `K~`:
+/// `d lambda / d K~_ij = conj(p_i) q_j / (y^H x)` with right and left eigenvectors `x`, `y`,
+/// `p = B2^H y`, `q = C2 x`; `None` if the eigenvectors cannot be found.
+fn eigen_sensitivity(acl: &Mat, b2: &Mat, c2: &Mat, lam: C64) -> Option<CMat> {
+    let (x, y) = eigvecs(acl, lam)?;
+    let n = acl.nrows();
+    let yhx: C64 = (0..n).map(|i| y[i].conj() * x[i]).sum();
+    if yhx.norm() < 1e-300 {
+        return None;
+    }
+    let p: Vec<C64> = (0..b2.ncols())
+        .map(|i| (0..n).map(|r| y[r] * b2[(r, i)]).sum())
+        .collect();
+    let q: Vec<C64> = (0..c2.nrows())
+        .map(|j| (0..n).map(|r| x[r] * c2[(j, r)]).sum())
+        .collect();
+    Some(CMat::from_fn(p.len(), q.len(), |i, j| {
+        p[i].conj() * q[j] / yhx
+    }))
+}
+
 /// Value and (optionally) gradient with respect to `K~` of the spectral abscissa of
 /// `a + b2 K~ c2`.
 fn abscissa_grad(acl: &Mat, b2: &Mat, c2: &Mat) -> (f64, Option<Mat>) {
@@ -555,23 +576,8 @@ fn abscissa_grad(acl: &Mat, b2: &Mat, c2: &Mat) -> (f64, Option<Mat>) {
     else {
         return (f64::NEG_INFINITY, None);
     };
-    let Some((x, y)) = eigvecs(acl, lam) else {
-        return (lam.re, None);
-    };
-    let n = acl.nrows();
-    let yhx: C64 = (0..n).map(|i| y[i].conj() * x[i]).sum();
-    if yhx.norm() < 1e-300 {
-        return (lam.re, None);
-    }
-    // p = B2^H y, q = C2 x; grad_ij = Re(conj(p_i) q_j / (y^H x)).
-    let p: Vec<C64> = (0..b2.ncols())
-        .map(|i| (0..n).map(|r| y[r] * b2[(r, i)]).sum())
-        .collect();
-    let q: Vec<C64> = (0..c2.nrows())
-        .map(|j| (0..n).map(|r| x[r] * c2[(j, r)]).sum())
-        .collect();
-    let g = Mat::from_fn(p.len(), q.len(), |i, j| (p[i].conj() * q[j] / yhx).re);
-    (lam.re, Some(g))
+    let g = eigen_sensitivity(acl, b2, c2, lam).map(|dl| dl.map(|v| v.re));
+    (lam.re, g)
 }
 
 /// The damping objective of one closed loop and its gradient with respect to `K~`; `None` if the
@@ -593,30 +599,15 @@ fn damping_grad(acl: &Mat, b2: &Mat, c2: &Mat, dc: &DampingConstraint) -> Option
     let Some((v, lam)) = worst else {
         return Some((0.0, zero));
     };
-    let Some((x, y)) = eigvecs(acl, lam) else {
+    let Some(dl) = eigen_sensitivity(acl, b2, c2, lam) else {
         return Some((v, zero));
     };
-    let n = acl.nrows();
-    let yhx: C64 = (0..n).map(|i| y[i].conj() * x[i]).sum();
-    if yhx.norm() < 1e-300 {
-        return Some((v, zero));
-    }
-    let p: Vec<C64> = (0..b2.ncols())
-        .map(|i| (0..n).map(|r| y[r] * b2[(r, i)]).sum())
-        .collect();
-    let q: Vec<C64> = (0..c2.nrows())
-        .map(|j| (0..n).map(|r| x[r] * c2[(j, r)]).sum())
-        .collect();
     let (sg, om) = (lam.re, lam.im);
     let r3 = lam.norm().powi(3);
     // f = ((1 - zeta) / (1 - zmin))^p; d zeta = (-w^2 d sigma + sigma w d w) / r^3.
     let base = v.powf(1.0 / dc.power);
     let k = -dc.power * base.powf(dc.power - 1.0) / (1.0 - dc.min_ratio);
-    let g = Mat::from_fn(p.len(), q.len(), |i, j| {
-        let dl = p[i].conj() * q[j] / yhx;
-        k * (-om * om * dl.re + sg * om * dl.im) / r3
-    });
-    Some((v, g))
+    Some((v, dl.map(|d| k * (-om * om * d.re + sg * om * d.im) / r3)))
 }
 
 /// `||T||inf` of a stable closed loop with the peak frequency and, if asked, the gradient with
