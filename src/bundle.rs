@@ -12,6 +12,7 @@
 //!   "mass_grid": [ { "tip_mass_kg": 0.0, "plant": SYSTEM }, ... ],     (optional: default = the cases)
 //!   "evaluator": { "alpha": 2, "beta": 3, "lambda_per_s": 0.2 },      (optional: paper values)
 //!   "switching": { "omega0_rad_s": 1, "zeta": 1, "initial_case": 0 }, (optional: paper values)
+//!   "robust_controller": SYSTEM | null,  (optional: one controller for every case, mode `robust`)
 //!   "provenance": { "generator": "...", "description": "...", ...any other keys } }
 //! SYSTEM = { "a": [[..], ..], "b": .., "c": .., "d": .., "inputs": [..], "outputs": [..],
 //!            "states": [..] (optional), "dt": null | seconds }
