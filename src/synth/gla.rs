@@ -27,10 +27,9 @@
 //! traded below its target for another, which the acceptance criteria do not allow.
 
 use super::hinfstruct::{self, Channel, Controller, GenPlant, HinfError};
-use crate::lti::reduce::balred;
+use crate::lti::reduce::{balred, sigma_max};
 use crate::lti::{Continuous, LtiError, Mat, StateSpace};
 use crate::model::Pole;
-use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
@@ -847,10 +846,6 @@ pub fn closed_loop_full(
     cl.named(&[GUST.to_string()], &names)
 }
 
-fn sigma_max_c(g: &nalgebra::DMatrix<Complex<f64>>) -> f64 {
-    g.clone().svd(false, false).singular_values.max()
-}
-
 /// Full-order analysis (acceptance of issue 10).
 pub fn analyse(
     plant: &StateSpace<Continuous>,
@@ -892,8 +887,8 @@ pub fn analyse(
         lowfreq_change.push((n.to_string(), ch / peak));
     }
     let kf = k.freqresp(&grid);
-    let kpeak = kf.iter().map(sigma_max_c).fold(0.0, f64::max);
-    let k300 = sigma_max_c(&k.freqresp(&[300.0])[0]);
+    let kpeak = kf.iter().map(sigma_max).fold(0.0, f64::max);
+    let k300 = sigma_max(&k.freqresp(&[300.0])[0]);
     let poles: Vec<Pole> = poles_cl.iter().map(|l| Pole::from_complex(*l)).collect();
     let osc = |p: &&Pole| p.im > 1e-9 && p.zeta < 1.0;
     let min_pole = poles

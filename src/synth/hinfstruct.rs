@@ -360,34 +360,25 @@ impl Layout {
 
     fn unpack(&self, p: &[f64]) -> Controller {
         let (k, ny, nu) = (self.k, self.ny, self.nu);
+        // Row-major blocks A_K, B_K, C_K, then D_K when free (the order of `pack`).
         let mut it = p.iter().copied();
-        let a = Mat::from_fn(k, k, |_, _| 0.0);
-        let mut a = a;
-        for i in 0..k {
-            for j in 0..k {
-                a[(i, j)] = it.next().unwrap_or(0.0);
-            }
-        }
-        let mut b = Mat::zeros(k, ny);
-        for i in 0..k {
-            for j in 0..ny {
-                b[(i, j)] = it.next().unwrap_or(0.0);
-            }
-        }
-        let mut c = Mat::zeros(nu, k);
-        for i in 0..nu {
-            for j in 0..k {
-                c[(i, j)] = it.next().unwrap_or(0.0);
-            }
-        }
-        let mut d = Mat::zeros(nu, ny);
-        if self.feed {
-            for i in 0..nu {
-                for j in 0..ny {
-                    d[(i, j)] = it.next().unwrap_or(0.0);
+        let mut block = |r: usize, c: usize| {
+            let mut m = Mat::zeros(r, c);
+            for i in 0..r {
+                for j in 0..c {
+                    m[(i, j)] = it.next().unwrap_or(0.0);
                 }
             }
-        }
+            m
+        };
+        let a = block(k, k);
+        let b = block(k, ny);
+        let c = block(nu, k);
+        let d = if self.feed {
+            block(nu, ny)
+        } else {
+            Mat::zeros(nu, ny)
+        };
         Controller { a, b, c, d }
     }
 
