@@ -458,6 +458,29 @@ fn care_res_matrix(a: &Mat, g: &Mat, q: &Mat, x: &Mat) -> Mat {
 /// stalls (eigenvalues very close to the imaginary axis).
 pub fn care(a: &Mat, b: &Mat, q: &Mat, r: &Mat) -> Result<Mat, LtiError> {
     let g = prepare(a, b, q, r)?;
+    care_g(a, &g, q)
+}
+
+/// Solves `A^T X + X A - X G X + Q = 0` for its stabilising solution (`A - G X` stable) with the
+/// quadratic term `G` symmetric but **indefinite**, as in the H-infinity Riccati equations
+/// `G = B2 R^-1 B2^T - gamma^-2 B1 B1^T` (J. C. Doyle, K. Glover, P. P. Khargonekar and B. A.
+/// Francis, "State-space solutions to standard H2 and H-infinity control problems", IEEE Trans.
+/// Autom. Control 34(8):831–847, 1989). Same method as [`care`]: the sign function needs only a
+/// Hamiltonian without imaginary-axis eigenvalues, and the Newton–Kleinman step's Lyapunov solve
+/// certifies that `A - G X` is stable. The solution need not be positive semidefinite (the
+/// H-infinity conditions test that separately). Errors as [`care`]: no stabilising solution
+/// (imaginary-axis eigenvalues, or a stable subspace that is no graph), or `A - G X` not stable.
+pub fn care_indefinite(a: &Mat, g: &Mat, q: &Mat) -> Result<Mat, LtiError> {
+    let n = a.nrows();
+    check("A", a, n, n)?;
+    check("G", g, n, n)?;
+    check("Q", q, n, n)?;
+    check_symmetric("G", g)?;
+    check_symmetric("Q", q)?;
+    care_g(a, g, q)
+}
+
+fn care_g(a: &Mat, g: &Mat, q: &Mat) -> Result<Mat, LtiError> {
     let n = a.nrows();
     if n == 0 {
         return Ok(Mat::zeros(0, 0));
@@ -468,21 +491,21 @@ pub fn care(a: &Mat, b: &Mat, q: &Mat, r: &Mat) -> Result<Mat, LtiError> {
     w.view_mut((0, 0), (n, n)).copy_from(&(-q));
     w.view_mut((0, n), (n, n)).copy_from(&(-a.transpose()));
     w.view_mut((n, 0), (n, n)).copy_from(&(-a));
-    w.view_mut((n, n), (n, n)).copy_from(&g);
+    w.view_mut((n, n), (n, n)).copy_from(g);
     let mut x = stable_graph(w, n, "continuous Riccati equation")?;
     // Newton-Kleinman refinement. The first Lyapunov solve certifies that A - G X is stable (it
     // fails otherwise); a step is kept only when it lowers the residual.
-    let mut res = care_res_matrix(a, &g, q, &x);
+    let mut res = care_res_matrix(a, g, q, &x);
     for _ in 0..3 {
-        let ac = a - &g * &x;
+        let ac = a - g * &x;
         let e = lyap_sign(&ac, &res)?;
         let mut xn = &x + e;
         symmetrise(&mut xn);
-        let rn = care_res_matrix(a, &g, q, &xn);
+        let rn = care_res_matrix(a, g, q, &xn);
         if norm1(&rn) < norm1(&res) {
             x = xn;
             let done = norm1(&rn)
-                <= 1e-15 * (norm1(q) + norm1(a) * norm1(&x) + norm1(&g) * norm1(&x).powi(2));
+                <= 1e-15 * (norm1(q) + norm1(a) * norm1(&x) + norm1(g) * norm1(&x).powi(2));
             res = rn;
             if done {
                 break;

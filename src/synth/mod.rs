@@ -17,6 +17,7 @@
 //! the embedded file is what the synthesis produces now.
 
 pub mod gla;
+pub mod hinffull;
 pub mod hinfstruct;
 pub mod mdf;
 
