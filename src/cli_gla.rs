@@ -120,9 +120,7 @@ pub fn run_hinf(a: &HinfArgs) -> Result<(), CliError> {
             a.time_limit
         )));
     }
-    if a.threads == Some(0) {
-        return Err(CliError::BadInput("--threads must be at least 1".into()));
-    }
+    let threads = crate::cli::worker_threads(a.threads, false)?;
     let opts = hinfstruct::Options {
         order: a.order,
         feedthrough: !a.no_feedthrough,
@@ -131,9 +129,7 @@ pub fn run_hinf(a: &HinfArgs) -> Result<(), CliError> {
         seed: a.seed,
         max_iterations: a.max_iterations,
         time_limit: Duration::from_secs_f64(a.time_limit),
-        threads: a
-            .threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        threads,
         ..hinfstruct::Options::default()
     };
     let ch = [Channel {
@@ -282,6 +278,33 @@ fn objectives_of(bundle: &Bundle, label: &str) -> String {
         .unwrap_or_default()
 }
 
+/// A number or an empty CSV field.
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |v| v.to_string())
+}
+
+/// The full-order lower bounds of the bundle's cases, rebuilt from the GLA spec and scales in its
+/// provenance; `Err` with the reason when the bundle does not record them (a user's own bundle) or
+/// the gamma-iteration fails (the report then leaves the columns empty and says why).
+fn design_bounds(bundle: &Bundle) -> Result<Vec<gla::LowerBound>, String> {
+    let extra = &bundle.provenance.extra;
+    let spec_toml = extra
+        .get("gla_spec_toml")
+        .and_then(|v| v.as_str())
+        .ok_or("the bundle's provenance has no gla_spec_toml")?;
+    let spec = gla::GlaSpec::from_toml_str(spec_toml).map_err(|e| e.to_string())?;
+    let sc: gla::Scales = extra
+        .get("gla_scales")
+        .ok_or("the bundle's provenance has no gla_scales".to_string())
+        .and_then(|v| serde_json::from_value(v.clone()).map_err(|e| format!("gla_scales: {e}")))?;
+    let cases: Vec<(String, StateSpace<Continuous>)> = bundle
+        .cases
+        .iter()
+        .map(|c| (c.label.clone(), c.plant.clone()))
+        .collect();
+    gla::lower_bounds(&cases, &sc, &spec).map_err(|e| e.to_string())
+}
+
 /// Builds the GLA report from a bundle and its controllers (case controllers in case order, then
 /// `robust` if any).
 pub fn gla_report(
@@ -340,13 +363,47 @@ pub fn gla_report(
         &grid,
         &series,
     );
+    // Full-order lower bounds (DGKF) on the design models, when the bundle records how they were
+    // built (spec and scales in its provenance).
+    let bounds = design_bounds(bundle);
+    let mut summary = String::new();
+    match &bounds {
+        Ok(b) => {
+            for l in b {
+                let _ = writeln!(
+                    summary,
+                    "full-order bound on {}: {:.4} (objective 1 alone {:.4}, stacked {:.4}; regularisation change {:.1e})",
+                    l.label, l.bound, l.objective1, l.stacked, l.eps_change
+                );
+            }
+        }
+        Err(e) => {
+            let _ = writeln!(summary, "full-order bound not computed: {e}");
+        }
+    }
+    let bound_of = |kl: &str| -> Option<f64> {
+        let b = bounds.as_ref().ok()?;
+        if kl == "robust" {
+            Some(b.iter().map(|l| l.bound).fold(0.0, f64::max))
+        } else {
+            b.iter().find(|l| l.label == kl).map(|l| l.bound)
+        }
+    };
+    let f_of = |kl: &str| -> Option<f64> {
+        bundle
+            .provenance
+            .extra
+            .get("gla_objectives")?
+            .get(kl)?
+            .get("f")?
+            .as_f64()
+    };
     // Objectives and acceptance per controller on its own case (robust on every case).
     let mut obj = String::from(
-        "controller,case,design_objectives,stable,spectral_abscissa_per_s,frf_peak_ol_nm_per_mps,frf_peak_cl_nm_per_mps,frf_peak_cl_rad_s,\
+        "controller,case,design_objectives,design_f,gamma_full,gamma_fixed_over_full,stable,spectral_abscissa_per_s,frf_peak_ol_nm_per_mps,frf_peak_cl_nm_per_mps,frf_peak_cl_rad_s,\
 lowfreq_change_wrbm,lowfreq_change_theta,lowfreq_change_q,k_rolloff_300_over_peak,min_damping_1_20_rad_s,min_damping_wn_rad_s,\
 phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controller_poles\n",
     );
-    let mut summary = String::new();
     let mut pairs: Vec<(usize, usize)> = (0..nc).map(|i| (i, i)).collect();
     if ctrls.len() > nc {
         pairs.extend((0..nc).map(|i| (nc, i)));
@@ -375,9 +432,12 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
             .collect();
         let _ = writeln!(
             obj,
-            "{kl},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            "{kl},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
             c.label,
             objectives_of(bundle, kl),
+            opt(f_of(kl)),
+            opt(bound_of(kl)),
+            opt(f_of(kl).zip(bound_of(kl)).map(|(f, b)| f / b)),
             an.stable,
             an.spectral_abscissa,
             an.frf_peak_ol,

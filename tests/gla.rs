@@ -4,7 +4,7 @@
 use gustsweep::bundle::System;
 use gustsweep::lti::{Continuous, StateSpace};
 use gustsweep::synth::gla::{
-    analyse, design, design_model, rolloff_channel, scales, static_law_start, GlaSpec,
+    analyse, design, design_model, lower_bounds, rolloff_channel, scales, static_law_start, GlaSpec,
 };
 
 fn ctrl(s: &System) -> StateSpace<Continuous> {
@@ -23,11 +23,11 @@ fn embedded_gla_spec_parses_and_bad_specs_are_named() {
         ["theta", "q", "az_fu", "az_wtl", "az_wtr"]
     );
     let bad = gustsweep::synth::gla::REFERENCE_GLA_TOML
-        .replace("fractions = [0.05, 0.10, 0.10, 0.10]", "fractions = [0.05]");
+        .replace("fractions = [0.05, 0.09, 0.10, 0.10]", "fractions = [0.05]");
     let e = GlaSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("4 outputs but 1 fractions"), "{e}");
     let bad = gustsweep::synth::gla::REFERENCE_GLA_TOML
-        .replace("wrbm_peak_target = 0.6", "wrbm_peak_target = -1");
+        .replace("wrbm_peak_target = 0.62", "wrbm_peak_target = -1");
     let e = GlaSpec::from_toml_str(&bad).unwrap_err().to_string();
     assert!(e.contains("wrbm_peak_target"), "{e}");
     let bad =
@@ -35,13 +35,24 @@ fn embedded_gla_spec_parses_and_bad_specs_are_named() {
     assert!(GlaSpec::from_toml_str(&bad).is_err());
 }
 
-/// Each K_i: 10 states, D_K = 0, stable; the full-order closed loop of its own case stable, the
-/// FRF peak reduced, |K(j300)| at most a tenth of its peak, the flight dynamics kept.
+/// Each K_i (on its case) and K_robust (on every case): 10 states, D_K = 0, stable; the full-order
+/// closed loop stable, the FRF peak cut by at least 40 % (measured 49–51 %), |K(j300)| at most a
+/// tenth of its peak, the flight dynamics kept.
 #[test]
 fn embedded_case_controllers_meet_the_acceptance_criteria() {
     let b = gustsweep::synth::reference_bundle().unwrap();
-    for c in &b.cases {
-        let k = ctrl(c.controller.as_ref().unwrap());
+    // Each K_i on its own case, and K_robust on every case.
+    let pairs = b
+        .cases
+        .iter()
+        .map(|c| (c.controller.as_ref().unwrap(), c))
+        .chain(
+            b.cases
+                .iter()
+                .map(|c| (b.robust_controller.as_ref().unwrap(), c)),
+        );
+    for (k, c) in pairs {
+        let k = ctrl(k);
         assert_eq!(k.n_states(), 10, "{}", c.label);
         assert!(k.d().iter().all(|v| *v == 0.0), "{}: D_K = 0", c.label);
         assert!(k.is_stable(), "{}: K stable", c.label);
@@ -52,7 +63,7 @@ fn embedded_case_controllers_meet_the_acceptance_criteria() {
             c.label, a.spectral_abscissa
         );
         assert!(
-            a.frf_peak_cl < 0.9 * a.frf_peak_ol,
+            a.frf_peak_cl < 0.6 * a.frf_peak_ol,
             "{}: FRF peak {} -> {}",
             c.label,
             a.frf_peak_ol,
@@ -90,15 +101,13 @@ fn embedded_case_controllers_meet_the_acceptance_criteria() {
     }
 }
 
-/// `max_{w <= 1 rad/s} |G_CL - G_OL| / max_w |G_OL|` on d_gust -> WRBM, theta, q. Issue 10 asks for
-/// 0.05 (WRBM) and 0.10 (theta, q). Measured on the embedded designs: WRBM 0.040 / 0.024 / 0.036,
-/// q 0.002 / 0.005 / 0.003 (met); theta 0.035 / 0.198 / 0.217 (450 / 300 / 150 g): the 300 g and 150 g
-/// designs do not meet 0.10 on the full-order plant although their design models do (objective 2
-/// at 1.11 of its 10 % target). The difference sits at the lightly damped phugoid (0.2 rad/s,
-/// zeta 0.17), where a 2 % shift of the pole changes theta's response by a fifth of its peak; the
-/// bound below holds the shipped controllers to what they reach, the gap is in the issue note.
+/// `max_{w <= 1 rad/s} |G_CL - G_OL| / max_w |G_OL|` on d_gust -> WRBM, theta, q: issue 10's 0.05
+/// (WRBM) and 0.10 (theta, q). Measured on the embedded designs (full-order plants): WRBM
+/// 0.028 / 0.029 / 0.028, theta 0.057 / 0.058 / 0.063, q 0.002 / 0.002 / 0.003 (450 / 300 / 150 g);
+/// robust on the three cases: theta 0.052 / 0.050 / 0.047. (With the 30-state design model of the
+/// first revision theta reached 0.20 / 0.22 at 300 / 150 g: models/gla.toml says why.)
 const LOWFREQ_WRBM: f64 = 0.05;
-const LOWFREQ_THETA: f64 = 0.25;
+const LOWFREQ_THETA: f64 = 0.10;
 const LOWFREQ_Q: f64 = 0.10;
 
 /// K_robust: 10 states, D_K = 0, stable, and the full-order closed loop stable on every grid plant
@@ -174,4 +183,46 @@ fn a_measurement_that_is_not_a_plant_output_is_named() {
     spec.structure.measurements.push("az_nose".into());
     let e = scales(&b.cases[0].plant, &spec).unwrap_err().to_string();
     assert!(e.contains("'az_nose' is not a plant output"), "{e}");
+}
+
+/// The DGKF full-order bound (`hinffull`) on each case's design model lies below the fixed-order
+/// design's objective recorded in the bundle (a bound above a design would be a wrong bound), and
+/// the regularisation is converged to within 1 %.
+#[test]
+fn full_order_bound_lies_below_every_fixed_order_design() {
+    let b = gustsweep::synth::reference_bundle().unwrap();
+    let spec = GlaSpec::reference();
+    let cases: Vec<(String, StateSpace<Continuous>)> = b
+        .cases
+        .iter()
+        .map(|c| (c.label.clone(), c.plant.clone()))
+        .collect();
+    let sc = scales(&cases[cases.len() / 2].1, &spec).unwrap();
+    let bounds = lower_bounds(&cases, &sc, &spec).unwrap();
+    let f_of = |label: &str| {
+        b.provenance.extra["gla_objectives"][label]["f"]
+            .as_f64()
+            .unwrap()
+    };
+    for lb in &bounds {
+        let f = f_of(&lb.label);
+        eprintln!(
+            "{}: f {f:.4}, bound {:.4} (objective 1 {:.4}, stacked {:.4}), eps change {:.2e}",
+            lb.label, lb.bound, lb.objective1, lb.stacked, lb.eps_change
+        );
+        assert!(
+            lb.bound > 0.0 && lb.bound <= f,
+            "{}: bound {} vs f {f}",
+            lb.label,
+            lb.bound
+        );
+        assert!(
+            lb.eps_change.abs() < 1e-2,
+            "{}: {}",
+            lb.label,
+            lb.eps_change
+        );
+    }
+    let robust = bounds.iter().map(|l| l.bound).fold(0.0, f64::max);
+    assert!(robust <= f_of("robust"), "robust bound {robust}");
 }

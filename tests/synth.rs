@@ -63,6 +63,19 @@ fn embedded_reference_bundle_is_current() {
         embedded.robust_controller.is_some(),
         "embedded robust controller"
     );
+    // The controllers were designed with today's models/gla.toml (values, not comments): a changed
+    // weight or order means `sweep synth --out bundles/reference.json` must be rerun.
+    let spec_then = gustsweep::synth::gla::GlaSpec::from_toml_str(
+        embedded.provenance.extra["gla_spec_toml"]
+            .as_str()
+            .expect("gla_spec_toml in the provenance"),
+    )
+    .expect("the embedded spec parses");
+    assert_eq!(
+        spec_then,
+        gustsweep::synth::gla::GlaSpec::reference(),
+        "bundles/reference.json was designed with another models/gla.toml"
+    );
     // The reduced filters meet the bound of the synthesis (issue 5): ||R_ii|| <= 1e-3 min_j ||R_ij||.
     for d in &syn.designs {
         let r_ii = d.r_ii_reduced.unwrap_or(d.r_ii_full);

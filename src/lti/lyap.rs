@@ -483,7 +483,7 @@ pub fn sylvester_residual(a: &Mat, b: &Mat, c: &Mat, x: &Mat) -> f64 {
 /// negative real part (continuous) or lies strictly inside the unit circle (discrete).
 pub fn gramians<T: TimeDomain>(sys: &StateSpace<T>) -> Result<(Mat, Mat), LtiError> {
     let a = sys.a();
-    let sch = RealSchur::new(a, "real Schur form of A (Gramians)")?;
+    let sch = RealSchur::new_with_fallback(a, "real Schur form of A (Gramians)")?;
     let eig = sch.eigenvalues();
     let discrete = sys.time().sample_time().is_some();
     if discrete {

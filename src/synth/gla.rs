@@ -85,8 +85,11 @@ pub struct Objective2Spec {
     pub outputs: Vec<String>,
     /// Allowed low-frequency change of each, as a fraction of its open-loop peak.
     pub fractions: Vec<f64>,
-    /// Corner of the first-order low-pass [rad/s].
+    /// Corner of the second-order Butterworth low-pass [rad/s].
     pub corner_rad_s: f64,
+    /// Order of the reduced reference `W2 G_OL` (from the full-order plant), the channel's fixed
+    /// part.
+    pub reference_order: usize,
 }
 
 /// Objective 3.
@@ -185,6 +188,9 @@ impl GlaSpec {
         if let Some(f) = o2.fractions.iter().find(|f| !pos(**f)) {
             return bad(format!("objective2.fractions must be positive, got {f}"));
         }
+        if o2.reference_order == 0 {
+            return bad("objective2.reference_order must be at least 1".into());
+        }
         if !pos(o2.corner_rad_s) {
             return bad(format!(
                 "objective2.corner_rad_s must be positive, got {}",
@@ -212,7 +218,7 @@ impl GlaSpec {
 }
 
 /// Scales of the normalisation (physical = scale * normalised).
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Scales {
     /// Output names (measurements and objective-2 outputs, in plant order).
     pub outputs: Vec<String>,
@@ -235,6 +241,15 @@ pub struct DesignModel {
     pub reduced_order: usize,
     /// Balanced-truncation error bound.
     pub error_bound: f64,
+    /// Order of the objective-2 reference `W2 G_OL` and its balanced-truncation error bound
+    /// (normalised objective units: 1 = the allowed change).
+    pub reference_order: usize,
+    /// Its bound.
+    pub reference_error_bound: f64,
+    /// Objectives 1 and 2 stacked into one plant, `z = [s_1 z_1; z_2]` on the shared gust and
+    /// measurements (channel 2's realisation, whose first states are channel 1's): the full-order
+    /// problem of [`lower_bound`].
+    pub stacked: GenPlant,
 }
 
 const GUST: &str = crate::model::GUST_INPUT;
@@ -380,52 +395,99 @@ pub fn design_model(
         None,
     )
     .map_err(|e| case_err(e.to_string()))?;
-    // Objective 2: states [x_loop, x_copy, x_w], e = C_z (x_loop - x_copy), and per output a
-    // second-order Butterworth low-pass W(s) = wc^2 / (s^2 + sqrt2 wc s + wc^2) on e:
-    // p' = v, v' = -wc^2 p - sqrt2 wc v + wc^2 e, z = p / fraction. (A first-order W2 forbade the
-    // change of the 16 rad/s WRBM peak that objective 1 asks for: at 16 rad/s it still weighs
-    // 0.18 of its DC value; this one 0.016 at corner 2 rad/s, and 0.97 at 1 rad/s.)
+    // Objective 2: W2 (G_CL - G_OL) = W2 G_CL - W2 G_OL. States [x_loop, x_w, x_ref]: per output
+    // a second-order Butterworth low-pass W(s) = wc^2 / (s^2 + sqrt2 wc s + wc^2) on the loop's
+    // e = C_z x_loop + D_zw w: p' = v, v' = -wc^2 p - sqrt2 wc v + wc^2 e; and x_ref a balanced
+    // truncation of W2 G_OL computed from the *full-order* plant, so z = p / fraction - y_ref.
+    // (A first-order W2 forbade the change of the 16 rad/s WRBM peak that objective 1 asks for: at
+    // 16 rad/s it still weighs 0.18 of its DC value; this one 0.016 at corner 2 rad/s, and 0.97 at
+    // 1 rad/s.) Until this revision the reference was an exact copy of the reduced loop model:
+    // then the design could not see the reduction error, and at order 30 it hid the phugoid's
+    // share of gust -> theta (measured: 8 % change on the design model, 20 % on the full plant
+    // below 1 rad/s at 300 g). The reference now carries the full plant's low-frequency response,
+    // and at a third of the copy's states (W2 G_OL is low-pass).
     let nz = iz2.len();
     let cz = select_rows(&c, &iz2);
+    let dzw = select_rows(&dw, &iz2);
     let wc = spec.objective2.corner_rad_s;
-    let n2 = 2 * nr + 2 * nz;
+    let reference = {
+        let (af, bf, cf, df) = pn.clone().into_matrices();
+        let nf = af.nrows();
+        let czf = select_rows(&cf, &iz2);
+        let dzf = select_rows(&df.columns(0, 1).into_owned(), &iz2);
+        let nrf = nf + 2 * nz;
+        let mut ar = Mat::zeros(nrf, nrf);
+        ar.view_mut((0, 0), (nf, nf)).copy_from(&af);
+        let mut br = Mat::zeros(nrf, 1);
+        br.view_mut((0, 0), (nf, 1)).copy_from(&bf.columns(0, 1));
+        let mut cr = Mat::zeros(nz, nrf);
+        for i in 0..nz {
+            let (p, v) = (nf + 2 * i, nf + 2 * i + 1);
+            ar[(p, v)] = 1.0;
+            ar[(v, p)] = -wc * wc;
+            ar[(v, v)] = -std::f64::consts::SQRT_2 * wc;
+            for j in 0..nf {
+                ar[(v, j)] = wc * wc * czf[(i, j)];
+            }
+            br[(v, 0)] = wc * wc * dzf[(i, 0)];
+            cr[(i, p)] = 1.0 / spec.objective2.fractions[i];
+        }
+        let sys = StateSpace::new(ar, br, cr, Mat::zeros(nz, 1), Continuous)?;
+        balred(&sys, spec.objective2.reference_order).map_err(|e| {
+            case_err(format!(
+                "reduction of the objective-2 reference failed: {e}"
+            ))
+        })?
+    };
+    let (ar, br, cr, dr) = reference.system.clone().into_matrices();
+    let nref = ar.nrows();
+    let n2 = nr + 2 * nz + nref;
+    let (ow, oref) = (nr, nr + 2 * nz);
     let mut a2 = Mat::zeros(n2, n2);
     a2.view_mut((0, 0), (nr, nr)).copy_from(&a);
-    a2.view_mut((nr, nr), (nr, nr)).copy_from(&a);
+    a2.view_mut((oref, oref), (nref, nref)).copy_from(&ar);
+    let mut b1 = Mat::zeros(n2, 1);
+    b1.view_mut((0, 0), (nr, 1)).copy_from(&bw);
+    b1.view_mut((oref, 0), (nref, 1)).copy_from(&br);
     for i in 0..nz {
-        let (p, v) = (2 * nr + 2 * i, 2 * nr + 2 * i + 1);
+        let (p, v) = (ow + 2 * i, ow + 2 * i + 1);
         a2[(p, v)] = 1.0;
         a2[(v, p)] = -wc * wc;
         a2[(v, v)] = -std::f64::consts::SQRT_2 * wc;
         for j in 0..nr {
             a2[(v, j)] = wc * wc * cz[(i, j)];
-            a2[(v, nr + j)] = -wc * wc * cz[(i, j)];
         }
+        b1[(v, 0)] = wc * wc * dzw[(i, 0)];
     }
-    let mut b1 = Mat::zeros(n2, 1);
-    b1.view_mut((0, 0), (nr, 1)).copy_from(&bw);
-    b1.view_mut((nr, 0), (nr, 1)).copy_from(&bw);
     let mut b2 = Mat::zeros(n2, nu);
     b2.view_mut((0, 0), (nr, nu)).copy_from(&bu);
     let mut c1 = Mat::zeros(nz, n2);
     for (i, f) in spec.objective2.fractions.iter().enumerate() {
-        c1[(i, 2 * nr + 2 * i)] = 1.0 / f;
+        c1[(i, ow + 2 * i)] = 1.0 / f;
     }
+    c1.view_mut((0, oref), (nz, nref)).copy_from(&(-cr));
+    let d11_2 = -dr;
     let mut c2 = Mat::zeros(cm.nrows(), n2);
     c2.view_mut((0, 0), (cm.nrows(), nr)).copy_from(&cm);
-    let ch2 = GenPlant::new(
-        a2,
-        b1,
-        b2,
-        c1,
-        c2,
-        Mat::zeros(nz, 1),
-        Mat::zeros(nz, nu),
-        dmw,
-        None,
-    )
-    .map_err(|e| case_err(e.to_string()))?;
+    let ch2 = GenPlant::new(a2, b1, b2, c1, c2, d11_2, Mat::zeros(nz, nu), dmw, None)
+        .map_err(|e| case_err(e.to_string()))?;
+    let s1 = 1.0 / spec.objective1.wrbm_peak_target;
+    let stack_rows = |top: &Mat, bottom: &Mat| {
+        let mut m = Mat::zeros(top.nrows() + bottom.nrows(), bottom.ncols());
+        m.view_mut((0, 0), (top.nrows(), top.ncols()))
+            .copy_from(&(top * s1));
+        m.view_mut((top.nrows(), 0), (bottom.nrows(), bottom.ncols()))
+            .copy_from(bottom);
+        m
+    };
+    let stacked = GenPlant {
+        c1: stack_rows(&ch1.c1, &ch2.c1),
+        d11: stack_rows(&ch1.d11, &ch2.d11),
+        d12: stack_rows(&ch1.d12, &ch2.d12),
+        ..ch2.clone()
+    };
     Ok(DesignModel {
+        stacked,
         label: label.to_string(),
         channels: vec![
             Channel {
@@ -441,7 +503,77 @@ pub fn design_model(
         ],
         reduced_order: nr,
         error_bound: red.error_bound,
+        reference_order: nref,
+        reference_error_bound: reference.error_bound,
     })
+}
+
+/// Regularisation weight of the full-order bound (normalised design units; see `hinffull`).
+pub const BOUND_EPSILON: f64 = 1e-4;
+
+/// Full-order lower bound on a case's design objective (DGKF gamma-iteration, `hinffull`), in the
+/// normalised units of `f` (1 = target met).
+#[derive(Clone, Debug, Serialize)]
+pub struct LowerBound {
+    /// Case label.
+    pub label: String,
+    /// `s_1 gamma_opt` of objective 1 alone.
+    pub objective1: f64,
+    /// `gamma_opt` of objectives 1 and 2 stacked (`[s_1 z_1; z_2]`), divided by `sqrt 2`.
+    pub stacked: f64,
+    /// The larger of the two. For every controller, of any order, with `a = s_1 ||T_1||`,
+    /// `b = ||T_2||`: `max(a, b) >= a >= objective1` and
+    /// `max(a, b) >= sqrt((a^2 + b^2) / 2) >= ||[s_1 T_1; T_2]|| / sqrt 2 >= stacked`, so no
+    /// design's `f` lies below it (objective 3 and the damping term only raise `f`). Weighting
+    /// the stack as `[alpha s_1 z_1; sqrt(1 - alpha^2) z_2]` and maximising over alpha raised it by
+    /// 3 % (0.3505 -> 0.3615 at 450 g, alpha 0.6) for seven times the work and a regularisation
+    /// error of 3 %; not kept.
+    pub bound: f64,
+    /// Relative change of `bound` from `eps = 10 BOUND_EPSILON` to `BOUND_EPSILON`: how far the
+    /// regularisation is from converged.
+    pub eps_change: f64,
+}
+
+/// The full-order lower bound of one design model.
+pub fn lower_bound(dm: &DesignModel) -> Result<LowerBound, GlaError> {
+    let err = |e: HinfError| GlaError::Case {
+        case: dm.label.clone(),
+        reason: format!("full-order lower bound: {e}"),
+    };
+    let at = |eps: f64| -> Result<(f64, f64), GlaError> {
+        let opts = super::hinffull::FullOptions {
+            epsilon: eps,
+            rel_tol: 1e-4,
+            ..Default::default()
+        };
+        let ch1 = &dm.channels[0];
+        let g1 = super::hinffull::hinf_full_order(&ch1.plant, &opts).map_err(err)?;
+        let gs = super::hinffull::hinf_full_order(&dm.stacked, &opts).map_err(err)?;
+        Ok((ch1.scale * g1.gamma, gs.gamma / std::f64::consts::SQRT_2))
+    };
+    let (o1, st) = at(BOUND_EPSILON)?;
+    let (o1c, stc) = at(10.0 * BOUND_EPSILON)?;
+    let bound = o1.max(st);
+    Ok(LowerBound {
+        label: dm.label.clone(),
+        objective1: o1,
+        stacked: st,
+        bound,
+        eps_change: o1c.max(stc) / bound - 1.0,
+    })
+}
+
+/// Full-order lower bounds of every case (design models rebuilt from the plants, the scales and the
+/// spec, as in [`synthesize_gla`]).
+pub fn lower_bounds(
+    cases: &[(String, StateSpace<Continuous>)],
+    sc: &Scales,
+    spec: &GlaSpec,
+) -> Result<Vec<LowerBound>, GlaError> {
+    cases
+        .iter()
+        .map(|(l, p)| lower_bound(&design_model(l, p, sc, spec)?))
+        .collect()
 }
 
 /// Objective 3's channel: `z = W3 u`, `u = K y`, `y = w` (K alone).
@@ -646,6 +778,8 @@ pub struct GlaSynthesis {
     pub cases: Vec<GlaDesign>,
     /// The robust controller over all cases.
     pub robust: GlaDesign,
+    /// Full-order lower bounds per case (the robust design's is their maximum).
+    pub bounds: Vec<LowerBound>,
 }
 
 /// Designs one controller per case (middle case first, its neighbours warm-started from it) and the
@@ -761,10 +895,21 @@ pub fn synthesize_gla(
             ..d
         });
     }
+    let bounds: Vec<LowerBound> = models.iter().map(lower_bound).collect::<Result<_, _>>()?;
+    for (lb, d) in bounds.iter().zip(&refined) {
+        progress(&format!(
+            "GLA {}: full-order bound {:.3} (objective 1 alone {:.3}), f / bound = {:.2}",
+            lb.label,
+            lb.bound,
+            lb.objective1,
+            d.f / lb.bound
+        ));
+    }
     Ok(GlaSynthesis {
         scales: sc,
         cases: refined,
         robust,
+        bounds,
     })
 }
 
