@@ -88,6 +88,7 @@ fn engine(c: &mut Criterion) {
                 threads,
                 block: 32,
                 structured,
+                flush: true,
             };
             g.bench_with_input(
                 BenchmarkId::new(format!("{path}_f64"), threads),
@@ -100,6 +101,64 @@ fn engine(c: &mut Criterion) {
                 |bch, b| bch.iter(|| cpu.simulate::<f32>(b, &[]).unwrap()),
             );
         }
+    }
+    g.finish();
+}
+
+/// Subnormals (issue 11): the 300 g plant, open loop, 256 runs x 5,001 steps (10 s), gust at 0 s
+/// (fast states decay into the subnormal range for most of the run) and at 8 s (they have not yet),
+/// f64 with and without the flush of tiny states, and f32. Scenario-steps per second should not
+/// depend on where the gust sits.
+fn subnormal(c: &mut Criterion) {
+    let b = gustsweep::synth::reference_bundle().expect("reference bundle");
+    let (n_runs, n_steps) = if light() { (64, 2001) } else { (256, 5001) };
+    let dt = 2e-3;
+    let mut g = c.benchmark_group("subnormal");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(if light() { 3 } else { 15 }));
+    for t_gust in [0.0, 8.0] {
+        let runs: Vec<RunSpec> = (0..n_runs)
+            .map(|i| RunSpec {
+                hgust_m: 4.0 + 16.0 * i as f64 / (n_runs - 1) as f64,
+                amplitude_mps: 1.0,
+                mass: MassSpec::constant(0.3),
+                mode: mode::OPEN_LOOP,
+                fixed_case: 0,
+            })
+            .collect();
+        let sim = SimSettings {
+            dt_s: dt,
+            duration_s: dt * (n_steps - 1) as f64,
+            t_gust_s: t_gust,
+            exc_u_ail_rad: 0.0,
+            exc_t_s: 0.0,
+            defl_limit_rad: None,
+            rate_limit_rad_s: None,
+        };
+        let batch = build_batch(&b, &runs, &sim).expect("batch");
+        g.throughput(Throughput::Elements(batch.run_steps()));
+        for flush in [true, false] {
+            let cpu = CpuBackend {
+                threads: 2,
+                flush,
+                ..CpuBackend::default()
+            };
+            let label = if flush { "f64" } else { "f64_unflushed" };
+            g.bench_with_input(
+                BenchmarkId::new(label, format!("gust_at_{t_gust}s")),
+                &batch,
+                |bch, b| bch.iter(|| cpu.simulate::<f64>(b, &[]).unwrap()),
+            );
+        }
+        let cpu = CpuBackend {
+            threads: 2,
+            ..CpuBackend::default()
+        };
+        g.bench_with_input(
+            BenchmarkId::new("f32", format!("gust_at_{t_gust}s")),
+            &batch,
+            |bch, b| bch.iter(|| cpu.simulate::<f32>(b, &[]).unwrap()),
+        );
     }
     g.finish();
 }
@@ -181,5 +240,5 @@ fn gemm(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, engine, engine_gpu, gemm);
+criterion_group!(benches, engine, subnormal, engine_gpu, gemm);
 criterion_main!(benches);

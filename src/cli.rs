@@ -286,6 +286,25 @@ pub(crate) fn check_dir_creatable(dir: &std::path::Path) -> Result<(), CliError>
     check_writable(dir)
 }
 
+/// Worker threads from `--threads`: the cores available when not given, an error for 0, and a
+/// request above the cores capped to them with a note on stderr (unless `quiet`). Threads beyond
+/// the cores cannot speed up compute-bound stepping (results do not depend on the count), and
+/// `--threads 100000` made the pool spawn for over a minute with no output (issue 11).
+pub fn worker_threads(requested: Option<usize>, quiet: bool) -> Result<usize, CliError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match requested {
+        None => Ok(cores),
+        Some(0) => Err(CliError::bad("--threads must be at least 1")),
+        Some(n) if n > cores => {
+            if !quiet {
+                eprintln!("note: --threads {n} capped to {cores}, the cores available");
+            }
+            Ok(cores)
+        }
+        Some(n) => Ok(n),
+    }
+}
+
 /// Checks that a file can be written at `path` (its directory exists and accepts files).
 pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError> {
     if path.is_dir() {
@@ -377,9 +396,7 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             .map(f64::to_radians),
         rate_limit_rad_s: positive("--rate-limit", a.rate_limit)?.map(f64::to_radians),
     };
-    if a.threads == Some(0) {
-        return Err(CliError::bad("--threads must be at least 1"));
-    }
+    worker_threads(a.threads, true)?;
     let mut defaults = scenario::default_controllers(&has_k, &has_q);
     if bundle.robust_controller.is_some() && defaults.len() > 1 {
         defaults.push(ControllerMode::Robust);
@@ -551,9 +568,7 @@ fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
         }
         Some(build_batch(&rb, &pick(&rob_idx), &p.sim).map_err(CliError::bad)?)
     };
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = worker_threads(a.threads, a.quiet)?;
     let wants_history = |ri: &usize| p.histories.contains(&p.scenarios[p.run_of[*ri].0].id);
     let history_main: Vec<usize> = (0..main_idx.len())
         .filter(|j| wants_history(&main_idx[*j]))

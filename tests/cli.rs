@@ -326,3 +326,44 @@ fn model_subcommand_prints_the_documented_json_and_refuses_bad_masses() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("tip mass"), "{}", stderr(&o));
 }
+
+/// `--threads` far above the cores (issue 11: 100000 appeared to hang) is capped with one note and
+/// the results equal those of a normal thread count.
+#[test]
+fn absurd_thread_counts_are_capped_not_hung() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str, out: &str| {
+        let args = [
+            "--hgust",
+            "8",
+            "--cases",
+            "all",
+            "--t-gust",
+            "3",
+            "--duration",
+            "4.5",
+            "--backend",
+            "cpu",
+            "--controller",
+            "open-loop",
+            "--threads",
+            threads,
+            "--out",
+            out,
+        ];
+        sweep(&args, dir.path())
+    };
+    let t0 = std::time::Instant::now();
+    let o = run("100000", "many");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t0.elapsed().as_secs() < 60, "took {:?}", t0.elapsed());
+    assert!(
+        stderr(&o).contains("--threads 100000 capped to"),
+        "{}",
+        stderr(&o)
+    );
+    let o1 = run("1", "one");
+    assert!(o1.status.success(), "{}", stderr(&o1));
+    let read = |d: &str| std::fs::read_to_string(dir.path().join(d).join("scenarios.csv")).unwrap();
+    assert_eq!(read("many"), read("one"));
+}

@@ -272,6 +272,7 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
         threads: 1,
         block: 8,
         structured: false,
+        flush: true,
     }
     .simulate::<f64>(&batch, &[])
     .unwrap()
@@ -280,6 +281,7 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
         threads: 2,
         block: 8,
         structured: false,
+        flush: true,
     }
     .simulate::<f64>(&batch, &[])
     .unwrap()
@@ -289,6 +291,7 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
         threads: 2,
         block: 32,
         structured: false,
+        flush: true,
     }
     .simulate::<f32>(&batch, &[])
     .unwrap()
@@ -386,5 +389,62 @@ fn structured_plant_agrees_with_the_dense_plant() {
             "dense f64 {pd} vs structured f32 {p32}"
         );
         assert_eq!(d.status, f.status);
+    }
+}
+
+/// The f64 flush of tiny states (`Real::FLUSH_BELOW` = 1e-200, issue 11) changes no reported figure:
+/// 10 s after a gust at 0 s (the fast aerodynamic states are then deep in the subnormal range
+/// without it), open loop, matched and mmac, on-grid, off-grid and ramped masses agree with the
+/// unflushed run to 1e-12 of the peak, over the whole WRBM history.
+#[test]
+fn flushing_tiny_f64_states_changes_no_figure() {
+    let b = reference();
+    let mut runs: Vec<RunSpec> = [0.15, 0.3, 0.3375]
+        .iter()
+        .flat_map(|&kg| {
+            [
+                run(6.0, kg, mode::OPEN_LOOP),
+                run(12.0, kg, mode::MATCHED),
+                run(9.0, kg, mode::MMAC),
+            ]
+        })
+        .collect();
+    runs.push(RunSpec {
+        mass: MassSpec {
+            from_kg: 0.45,
+            to_kg: 0.15,
+            t_start_s: 2.0,
+            duration_s: 4.0,
+        },
+        ..run(8.0, 0.45, mode::MMAC)
+    });
+    let batch = build_batch(b, &runs, &no_excitation(2e-3, 10.0, 0.0)).unwrap();
+    let all: Vec<usize> = (0..runs.len()).collect();
+    let sim = |flush: bool| {
+        CpuBackend {
+            threads: 2,
+            flush,
+            ..CpuBackend::default()
+        }
+        .simulate::<f64>(&batch, &all)
+        .unwrap()
+    };
+    let (on, off) = (sim(true), sim(false));
+    for (i, (a, c)) in on.outputs.iter().zip(&off.outputs).enumerate() {
+        let p = peak(c);
+        assert!(p > 0.0);
+        assert!(
+            (peak(a) - p).abs() <= 1e-12 * p,
+            "run {i}: {} vs {p}",
+            peak(a)
+        );
+        assert_eq!(a.status, c.status);
+        assert_eq!(a.case_at_gust, c.case_at_gust);
+    }
+    for (ha, hc) in on.histories.iter().zip(&off.histories) {
+        let scale = hc.wrbm_nm.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for (x, y) in ha.wrbm_nm.iter().zip(&hc.wrbm_nm) {
+            assert!((x - y).abs() <= 1e-12 * scale, "run {}: {x} vs {y}", ha.run);
+        }
     }
 }

@@ -35,23 +35,31 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous slices of sizes m x n,
     /// m x k, k x n): the engine's own kernel (`engine/dense.rs`), bit-identical per column.
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
-    /// State entries smaller in magnitude than this are set to zero after every update (0: never).
+    /// State entries smaller in magnitude than this are set to zero after every update (and matrix
+    /// entries when converted).
     ///
-    /// Stable modes decay geometrically towards zero, and in f32 they reach the subnormal range
-    /// (below 1.2e-38) within seconds of simulated time; x86 cores take a microcode assist on every
-    /// multiply with a subnormal operand, which made the f32 path slower than f64 (BENCHMARKS.md).
-    /// 1e-30 is 23 orders of magnitude below f32's resolution of any state of order one, so the flush
-    /// changes no reported figure; f64 needs none (its subnormals start at 2.2e-308).
+    /// Stable modes decay geometrically towards zero and reach the subnormal range (below 1.2e-38
+    /// in f32, 2.2e-308 in f64) seconds after a gust: the Padé, Küssner and Wagner states decay at
+    /// hundreds of 1/s. x86 cores take a microcode assist on every multiply with a subnormal
+    /// operand: f32 was slower than f64 until it was flushed at 1e-30, and f64 ran 2.5–11 times
+    /// slower once the gust had passed (issue 11; BENCHMARKS.md) until it was flushed at 1e-200.
+    /// Both levels lie far below the precision's resolution of any state that matters (1e-30 is 23
+    /// orders of magnitude below f32's resolution of a state of order one, 1e-200 some 180 below
+    /// f64's), so the flush changes no reported figure (tested: f64 with and without it agree).
     const FLUSH_BELOW: Self;
 }
 
 impl Real for f64 {
-    const FLUSH_BELOW: Self = 0.0;
+    const FLUSH_BELOW: Self = 1e-200;
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool) {
         super::dense::gemm_f64(out, a, x, mkn, acc);
     }
     fn of(v: f64) -> Self {
-        v
+        if v.abs() < Self::FLUSH_BELOW {
+            0.0
+        } else {
+            v
+        }
     }
     fn f64(self) -> f64 {
         self
@@ -167,6 +175,8 @@ struct Prepared<T: Real> {
     structured: Vec<Option<Structured<T>>>,
     mdfs: Vec<Routed<T>>,
     ctrls: Vec<Routed<T>>,
+    /// [`CpuBackend::flush`].
+    flush: bool,
 }
 
 /// A plant slot in block-diagonal coordinates `x = T z`: `Phi_z = T^-1 Phi T` block diagonal,
@@ -226,6 +236,9 @@ pub struct CpuBackend {
     /// `lti::bdschur`): same input-output behaviour, several times fewer flops. Ramps always use
     /// the dense physical-coordinate plants (their states must mean the same on every grid point).
     pub structured: bool,
+    /// Set states below [`Real::FLUSH_BELOW`] to zero after every update (the default). Off only to
+    /// show that the flush changes nothing but the speed.
+    pub flush: bool,
 }
 
 /// Bound on the decoupling Sylvester solutions of the block-diagonal realisation (MATLAB bdschur's
@@ -239,6 +252,7 @@ impl Default for CpuBackend {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             block: 32,
             structured: false,
+            flush: true,
         }
     }
 }
@@ -331,6 +345,7 @@ impl CpuBackend {
             structured,
             mdfs: batch.mdfs.iter().map(|s| Routed::new(batch, s)).collect(),
             ctrls: batch.ctrls.iter().map(|s| Routed::new(batch, s)).collect(),
+            flush: self.flush,
         };
         // Blocks: runs sorted by mass trajectory (stable, so deterministic), chunked.
         let mut order: Vec<usize> = (0..batch.runs.len()).collect();
@@ -382,10 +397,10 @@ impl CpuBackend {
 /// Outputs (with their run indices) and histories of one block.
 type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 
-/// Sets the entries of `m` smaller in magnitude than [`Real::FLUSH_BELOW`] to zero.
-fn flush_tiny<T: Real>(m: &mut DMatrix<T>) {
+/// Sets the entries of `m` smaller in magnitude than [`Real::FLUSH_BELOW`] to zero (when `on`).
+fn flush_tiny<T: Real>(m: &mut DMatrix<T>, on: bool) {
     let t = T::FLUSH_BELOW;
-    if t > T::zero() {
+    if on {
         // A branch-free select over the contiguous storage (vectorises).
         for v in m.as_mut_slice() {
             *v = if v.abs() < t { T::zero() } else { *v };
@@ -437,11 +452,11 @@ impl<T: Real> SubState<T> {
         mul_add(&mut self.out, &s.d, &self.inp);
     }
     /// State update x = A x + B inp.
-    fn advance(&mut self, s: &Sys<T>) {
+    fn advance(&mut self, s: &Sys<T>, flush: bool) {
         mul(&mut self.xn, &s.a, &self.x);
         mul_add(&mut self.xn, &s.b, &self.inp);
         std::mem::swap(&mut self.x, &mut self.xn);
-        flush_tiny(&mut self.x);
+        flush_tiny(&mut self.x, flush);
     }
 }
 
@@ -722,7 +737,7 @@ fn step_block<T: Real>(
                     for c in 0..nb {
                         r_now[c][i] = qs.out[(0, c)].f64();
                     }
-                    qs.advance(&q.sys);
+                    qs.advance(&q.sys, prep.flush);
                 }
             }
             for c in 0..nb {
@@ -775,12 +790,12 @@ fn step_block<T: Real>(
             }
         }
         std::mem::swap(&mut x, &mut xn);
-        flush_tiny(&mut x);
+        flush_tiny(&mut x, prep.flush);
         for (i, cs) in ctrl.iter_mut().enumerate() {
             let cr = &prep.ctrls[i];
             if k % cr.sys.every == 0 {
                 gather(&mut cs.inp, &y, &cr.inputs);
-                cs.advance(&cr.sys);
+                cs.advance(&cr.sys, prep.flush);
             }
         }
         for c in 0..nb {
@@ -807,23 +822,28 @@ fn step_block<T: Real>(
 mod tests {
     use super::*;
 
-    /// f32 conversion and state updates keep f32 states out of the subnormal range (below
-    /// `f32::MIN_POSITIVE` = 1.18e-38), where x86 arithmetic takes microcode assists; f64 is untouched.
+    /// Conversion and state updates keep states out of the subnormal range (below
+    /// `f32::MIN_POSITIVE` = 1.18e-38, `f64::MIN_POSITIVE` = 2.2e-308), where x86 arithmetic takes
+    /// microcode assists.
     #[test]
-    fn f32_states_and_entries_below_the_flush_level_become_zero() {
+    fn states_and_entries_below_the_flush_level_become_zero() {
         assert_eq!(<f32 as Real>::of(1e-39), 0.0);
         assert_eq!(<f32 as Real>::of(-3e-31), 0.0);
         assert_eq!(<f32 as Real>::of(2e-30), 2e-30_f32);
-        assert_eq!(<f64 as Real>::of(1e-320), 1e-320);
+        assert_eq!(<f64 as Real>::of(1e-320), 0.0);
+        assert_eq!(<f64 as Real>::of(-1e-201), 0.0);
+        assert_eq!(<f64 as Real>::of(1e-199), 1e-199);
         let sub = f32::MIN_POSITIVE / 4.0;
         assert!(sub.is_subnormal());
         let mut m = DMatrix::<f32>::from_column_slice(2, 3, &[sub, -5e-31, 2e-30, 1.0, -0.0, -7.5]);
-        flush_tiny(&mut m);
+        flush_tiny(&mut m, true);
         assert_eq!(m.as_slice(), &[0.0, 0.0, 2e-30, 1.0, 0.0, -7.5]);
         assert!(m.iter().all(|v| !v.is_subnormal()));
-        let mut d = DMatrix::<f64>::from_column_slice(1, 2, &[1e-310, 1e-40]);
-        flush_tiny(&mut d);
-        assert_eq!(d.as_slice(), &[1e-310, 1e-40]);
+        let mut d = DMatrix::<f64>::from_column_slice(1, 3, &[1e-310, -1e-250, 1e-40]);
+        flush_tiny(&mut d, false);
+        assert_eq!(d.as_slice(), &[1e-310, -1e-250, 1e-40]);
+        flush_tiny(&mut d, true);
+        assert_eq!(d.as_slice(), &[0.0, 0.0, 1e-40]);
     }
 
     /// A decaying state stepped in f32 reaches exactly zero instead of lingering subnormal.
@@ -835,7 +855,7 @@ mod tests {
         for _ in 0..200 {
             mul(&mut xn, &a, &x);
             std::mem::swap(&mut x, &mut xn);
-            flush_tiny(&mut x);
+            flush_tiny(&mut x, true);
             assert!(x.iter().all(|v| !v.is_subnormal()));
         }
         // 0.5^200 = 6e-61: far below the flush level, so exactly zero.
