@@ -36,29 +36,10 @@ use std::path::{Path, PathBuf};
 /// Format version written to and accepted from bundle files.
 pub const BUNDLE_FORMAT_VERSION: u32 = 1;
 
-/// Plant inputs: aileron and ruddervator commands [rad] and the gust at the first zone [m/s].
-pub const PLANT_INPUTS: [&str; 3] = ["u_ail", "u_rud", GUST_INPUT];
-/// The commands a GLA controller produces [rad].
-pub const COMMANDS: [&str; 2] = ["u_ail", "u_rud"];
-/// The gust input of the plant, w_g [m/s].
-pub const GUST_INPUT: &str = "w_gust";
-/// Measured plant outputs (inputs of MDFs and controllers): theta [rad], q [rad/s], v_ias [m/s],
-/// alpha [rad], az_fu, az_wtl, az_wtr [m/s^2].
-pub const MEASURED_OUTPUTS: [&str; 7] =
-    ["theta", "q", "v_ias", "alpha", "az_fu", "az_wtl", "az_wtr"];
-/// The load output, wing-root bending moment [N m] (not measured).
-pub const LOAD_OUTPUT: &str = "wrbm";
-/// Every plant output.
-pub const PLANT_OUTPUTS: [&str; 8] = [
-    "theta",
-    "q",
-    "v_ias",
-    "alpha",
-    "az_fu",
-    "az_wtl",
-    "az_wtr",
-    LOAD_OUTPUT,
-];
+/// The signal names bundles are checked against (defined once, in `crate::signals`).
+pub use crate::signals::{
+    COMMANDS, GUST_INPUT, MEASURED_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUTS, WRBM as LOAD_OUTPUT,
+};
 
 /// Two tip masses closer than this are the same [kg].
 pub const MASS_TOLERANCE_KG: f64 = 1e-9;
@@ -1003,26 +984,11 @@ impl Bundle {
     pub fn save(&self, path: &Path) -> Result<String, BundleError> {
         self.validate()?;
         let json = self.to_json_string();
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let fname = path
-            .file_name()
-            .map(|f| f.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "bundle.json".into());
-        let tmp = dir.join(format!(".{fname}.tmp-{}", std::process::id()));
-        std::fs::write(&tmp, &json).map_err(|source| BundleError::Write {
-            path: tmp.clone(),
-            source,
+        crate::io::write_atomic(path, json.as_bytes()).map_err(|e| {
+            let (crate::io::WriteError::CreateDir { path, source }
+            | crate::io::WriteError::Write { path, source }) = e;
+            BundleError::Write { path, source }
         })?;
-        if let Err(source) = std::fs::rename(&tmp, path) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(BundleError::Write {
-                path: path.to_path_buf(),
-                source,
-            });
-        }
         Ok(Self::sha256_hex(&json))
     }
 

@@ -327,22 +327,9 @@ pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError
     check_writable(&dir)
 }
 
-/// Writes `bytes` to a temporary name beside `path`, then renames it into place.
+/// Writes `bytes` to a temporary name beside `path`, then renames it into place (`crate::io`).
 pub(crate) fn write_file_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), CliError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |f| f.to_string_lossy().into_owned());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes)
-        .map_err(|e| CliError::runtime(format!("cannot write {}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        CliError::runtime(format!("cannot write {}: {e}", path.display()))
-    })
+    crate::io::write_atomic(path, bytes).map_err(|e| CliError::runtime(e.to_string()))
 }
 
 fn opt<T>(r: Option<Result<T, scenario::ScenarioError>>) -> Result<Option<T>, CliError> {

@@ -208,32 +208,16 @@ pub fn run_gla(a: &GlaArgs) -> Result<(), CliError> {
     let report = gla_report(&bundle, &ctrls).map_err(|e| CliError::Runtime(e.to_string()))?;
     // Every file to a temporary name first, all renamed at the end (no partial result set).
     let files = [
-        ("gla_bode.csv", &report.bode_csv),
-        ("gla_bode.svg", &report.bode_svg),
-        ("gla_objectives.csv", &report.objectives_csv),
-        ("gla_robustness.csv", &report.robustness_csv),
+        ("gla_bode.csv", report.bode_csv.as_bytes()),
+        ("gla_bode.svg", report.bode_svg.as_bytes()),
+        ("gla_objectives.csv", report.objectives_csv.as_bytes()),
+        ("gla_robustness.csv", report.robustness_csv.as_bytes()),
     ];
-    let mut tmps = Vec::new();
-    for (name, text) in files {
-        let tmp = a.out.join(format!(".{name}.tmp"));
-        if let Err(e) = std::fs::write(&tmp, text) {
-            for t in &tmps {
-                let _ = std::fs::remove_file(t);
-            }
-            return Err(CliError::Runtime(format!(
-                "cannot write {}: {e}",
-                tmp.display()
-            )));
-        }
-        tmps.push(tmp);
-    }
-    let mut written = Vec::new();
-    for ((name, _), tmp) in files.iter().zip(&tmps) {
-        let fin = a.out.join(name);
-        std::fs::rename(tmp, &fin)
-            .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", fin.display())))?;
-        written.push(fin.display().to_string());
-    }
+    let written: Vec<String> = crate::io::write_set_atomic(&a.out, &files)
+        .map_err(|e| CliError::Runtime(e.to_string()))?
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
     if !a.quiet {
         eprint!("{}", report.summary);
         eprintln!("wrote {}", written.join(", "));

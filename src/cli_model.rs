@@ -12,9 +12,10 @@ use std::path::PathBuf;
 /// Arguments of `sweep model`.
 #[derive(Args, Debug)]
 pub struct ModelArgs {
-    /// Wing-tip mass m_t [kg] (0 to the description's limit, 0.9 kg for the reference).
-    #[arg(long, default_value_t = 0.3)]
-    pub tip_mass: f64,
+    /// Wing-tip mass m_t [kg] (0 to the description's limit, 0.9 kg for the reference); default: the
+    /// description's basis tip mass (`tip_mass.basis_kg`: 0.3 kg for the reference, 0 for Goland).
+    #[arg(long)]
+    pub tip_mass: Option<f64>,
     /// Aircraft description file (TOML, see models/); default: the embedded reference demonstrator.
     #[arg(long)]
     pub aircraft: Option<PathBuf>,
@@ -63,7 +64,8 @@ fn load_aircraft(path: &Option<PathBuf>) -> Result<Aircraft, CliError> {
 /// Runs `sweep model`.
 pub fn run(a: &ModelArgs) -> Result<(), CliError> {
     let ac = load_aircraft(&a.aircraft)?;
-    ac.check_tip_mass(a.tip_mass)
+    let tip_mass = a.tip_mass.unwrap_or(ac.description().tip_mass.basis_kg);
+    ac.check_tip_mass(tip_mass)
         .map_err(|e| CliError::BadInput(e.to_string()))?;
     if a.flutter && !(a.v_min > 0.0 && a.v_max > a.v_min && a.v_steps >= 2) {
         return Err(CliError::BadInput(format!(
@@ -75,10 +77,10 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
         crate::cli::check_file_writable(p)?;
     }
     let plant =
-        model::build_plant(&ac, a.tip_mass).map_err(|e| CliError::BadInput(e.to_string()))?;
+        model::build_plant(&ac, tip_mass).map_err(|e| CliError::BadInput(e.to_string()))?;
     let summary = model::plant_summary(&plant).map_err(|e| CliError::Runtime(e.to_string()))?;
     let flutter = if a.flutter {
-        let opts = FlutterOptions::range(a.v_min, a.v_max, a.v_steps, a.tip_mass);
+        let opts = FlutterOptions::range(a.v_min, a.v_max, a.v_steps, tip_mass);
         Some(model::flutter_sweep(&ac, &opts).map_err(|e| CliError::Runtime(e.to_string()))?)
     } else {
         None
@@ -98,7 +100,7 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
             )
             .map_err(|e| CliError::Runtime(e.to_string()))?
         } else {
-            single_plant_bundle(&ac, a.tip_mass, plant.system.clone())
+            single_plant_bundle(&ac, tip_mass, plant.system.clone())
         };
         bundle
             .save(path)

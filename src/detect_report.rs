@@ -25,26 +25,15 @@ pub enum DetectReportError {
     },
 }
 
-/// Writes `text` to `dir/name` through a temporary file and a rename.
+/// Writes `text` to `dir/name` (directory created if missing) through a temporary file and a
+/// rename (`crate::io`).
 fn write_atomic(dir: &Path, name: &str, text: &str) -> Result<PathBuf, DetectReportError> {
-    std::fs::create_dir_all(dir).map_err(|e| DetectReportError::Io {
-        path: dir.to_path_buf(),
-        source: e,
+    let mut paths = crate::io::write_set_atomic(dir, &[(name, text.as_bytes())]).map_err(|e| {
+        let (crate::io::WriteError::CreateDir { path, source }
+        | crate::io::WriteError::Write { path, source }) = e;
+        DetectReportError::Io { path, source }
     })?;
-    let path = dir.join(name);
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, text).map_err(|e| DetectReportError::Io {
-        path: tmp.clone(),
-        source: e,
-    })?;
-    std::fs::rename(&tmp, &path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        DetectReportError::Io {
-            path: path.clone(),
-            source: e,
-        }
-    })?;
-    Ok(path)
+    Ok(paths.remove(0))
 }
 
 /// A tip mass [kg] for a CSV cell: rounded to 1e-9 kg so grid masses such as 3 x 0.075 read `0.225`.

@@ -454,36 +454,11 @@ pub fn write_results(
     if !histories.is_empty() {
         files.push(("histories.csv", histories_csv(histories)?));
     }
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::CreateDir {
-        path: dir.to_path_buf(),
-        source,
-    })?;
-    let pid = std::process::id();
-    let mut written: Vec<(PathBuf, PathBuf)> = Vec::new();
-    let cleanup = |w: &[(PathBuf, PathBuf)]| {
-        for (tmp, _) in w {
-            let _ = std::fs::remove_file(tmp);
-        }
-    };
-    for (name, bytes) in &files {
-        let tmp = dir.join(format!(".{name}.tmp-{pid}"));
-        if let Err(source) = std::fs::write(&tmp, bytes) {
-            cleanup(&written);
-            let _ = std::fs::remove_file(&tmp);
-            return Err(ReportError::Write { path: tmp, source });
-        }
-        written.push((tmp, dir.join(name)));
-    }
-    for (i, (tmp, fin)) in written.iter().enumerate() {
-        if let Err(source) = std::fs::rename(tmp, fin) {
-            cleanup(&written[i..]);
-            return Err(ReportError::Write {
-                path: fin.clone(),
-                source,
-            });
-        }
-    }
-    Ok(written.into_iter().map(|(_, f)| f).collect())
+    let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
+    crate::io::write_set_atomic(dir, &files).map_err(|e| match e {
+        crate::io::WriteError::CreateDir { path, source } => ReportError::CreateDir { path, source },
+        crate::io::WriteError::Write { path, source } => ReportError::Write { path, source },
+    })
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -6,17 +6,8 @@ use gustsweep::bundle::{
 };
 use serde_json::{json, Value};
 
-/// Seeded xorshift64* generator for reproducible "random" entries.
-struct XorShift(u64);
-impl XorShift {
-    fn next_f64(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let v = self.0.wrapping_mul(0x2545F4914F6CDD1D);
-        (v >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    }
-}
+mod common;
+use common::xorshift::XorShift;
 
 /// A 2-state plant with the required signals whose entries depend on the tip mass m [kg].
 fn plant(m: f64) -> Value {
@@ -160,7 +151,7 @@ fn save_and_reload_round_trip_exactly() {
     let mut p = plant(0.6);
     for row in p["c"].as_array_mut().unwrap() {
         for x in row.as_array_mut().unwrap() {
-            *x = json!(rng.next_f64() * 10f64.powi((rng.next_f64() * 12.0) as i32));
+            *x = json!(rng.next_signed() * 10f64.powi((rng.next_signed() * 12.0) as i32));
         }
     }
     v["mass_grid"][4]["plant"] = p;

@@ -327,6 +327,45 @@ fn model_subcommand_prints_the_documented_json_and_refuses_bad_masses() {
     assert!(stderr(&o).contains("tip mass"), "{}", stderr(&o));
 }
 
+/// Issue 12 papercut: the README's `sweep model --aircraft models/goland.toml --flutter` failed with
+/// "tip mass 0.3 kg is outside 0..=0 kg"; the default tip mass is now the description's basis mass.
+#[test]
+fn model_default_tip_mass_fits_the_description() {
+    let dir = tempfile::tempdir().unwrap();
+    let goland = concat!(env!("CARGO_MANIFEST_DIR"), "/models/goland.toml");
+    let o = sweep(
+        &["model", "--aircraft", goland, "--json", "--flutter", "--v-min", "120", "--v-max", "160", "--v-steps", "5"],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["tip_mass_kg"], 0.0);
+    let o = sweep(&["model", "--json"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["tip_mass_kg"], 0.3);
+}
+
+/// Issue 12 papercut: with a Vulkan driver installed (CI installs Mesa's) and `XDG_RUNTIME_DIR`
+/// unset, every run printed libwayland's "XDG_RUNTIME_DIR is invalid or not set" twice. A run on
+/// `--backend auto` (which probes the adapters) now prints nothing but its result.
+#[test]
+fn no_wayland_noise_without_xdg_runtime_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_sweep"))
+        .args([
+            "--hgust", "8", "--cases", "450g", "--controller", "open-loop", "--t-gust", "3",
+            "--duration", "4.5", "--quiet", "--out", "r",
+        ])
+        .current_dir(dir.path())
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .expect("run sweep");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
+}
+
 /// `--threads` far above the cores (issue 11: 100000 appeared to hang) is capped with one note and
 /// the results equal those of a normal thread count.
 #[test]

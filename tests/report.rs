@@ -11,16 +11,8 @@ use gustsweep::scenario::{
 };
 use std::path::Path;
 
-/// Seeded xorshift64* generator.
-struct XorShift(u64);
-impl XorShift {
-    fn next_f64(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+mod common;
+use common::xorshift::XorShift;
 
 fn labels() -> Vec<String> {
     ["450g", "300g", "150g"]
@@ -74,7 +66,7 @@ fn rows_for(scenarios: &[Scenario]) -> Vec<ScenarioRow> {
             let red = if k == 0 {
                 0.0
             } else {
-                0.05 + 0.2 * (0.45 - m) + 0.02 * k as f64 + 0.01 * rng.next_f64()
+                0.05 + 0.2 * (0.45 - m) + 0.02 * k as f64 + 0.01 * rng.next_unit()
             };
             let peak = ol * (1.0 - red);
             let diverged = k == 2 && sc.id % 17 == 5;

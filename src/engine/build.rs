@@ -7,12 +7,8 @@ use crate::bundle::{Bundle, System};
 use crate::lti::discretize::{foh_matrices, zoh_matrices, Hold};
 use crate::lti::{Continuous, Discrete, Mat, StateSpace};
 
-/// Names of the plant inputs the engine drives, in the order it drives them.
-pub const PLANT_INPUTS: [&str; 3] = ["u_ail", "u_rud", "w_gust"];
-/// Names of the two commands (the last two entries of the signal vector).
-pub const COMMANDS: [&str; 2] = ["u_ail", "u_rud"];
-/// Name of the WRBM output.
-pub const WRBM: &str = "wrbm";
+/// The signals the engine wires its loops by (`crate::signals`).
+pub use crate::signals::{COMMANDS, PLANT_INPUTS, WRBM};
 
 /// Tip-mass trajectory of a run.
 #[derive(Copy, Clone, Debug, PartialEq)]

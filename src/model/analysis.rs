@@ -8,7 +8,7 @@ use crate::lti::discretize::foh_matrices;
 use crate::lti::{Continuous, Mat, StateSpace};
 use nalgebra::Complex;
 use serde::Serialize;
-use std::f64::consts::PI;
+use crate::gust::one_minus_cos;
 
 /// One pole of a system.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -175,15 +175,6 @@ pub fn frf_peak(
     })
 }
 
-/// 1-cosine gust `w(t) = (A/2)(1 - cos(pi U t / H))` for `0 <= t <= 2H/U`, else 0 [m/s].
-pub fn one_minus_cos(t_s: f64, hgust_m: f64, airspeed_m_s: f64, amplitude_m_s: f64) -> f64 {
-    if (0.0..=2.0 * hgust_m / airspeed_m_s).contains(&t_s) {
-        0.5 * amplitude_m_s * (1.0 - (PI * airspeed_m_s * t_s / hgust_m).cos())
-    } else {
-        0.0
-    }
-}
-
 /// Open-loop peak |output| for unit-amplitude (1 m/s) 1-cosine gusts on the input `w_gust`, one per
 /// half-length, by exact FOH discretisation at `dt_s`. The simulation runs at least 2 s and at
 /// least 1.5 s past the end of the longest gust.
@@ -219,7 +210,7 @@ pub fn gust_peaks(
     let mut x = Mat::zeros(n, ng);
     let mut xn = Mat::zeros(n, ng);
     let mut peak = vec![0.0_f64; ng];
-    let wg = |k: usize, j: usize| one_minus_cos(k as f64 * dt_s, hgust_m[j], airspeed_m_s, 1.0);
+    let wg = |k: usize, j: usize| one_minus_cos(k as f64 * dt_s, hgust_m[j], 1.0, airspeed_m_s);
     for k in 0..=steps {
         let y = &c * &x;
         for j in 0..ng {

@@ -80,14 +80,10 @@ pub struct Plant {
     pub(crate) aeroelastic_states: Vec<usize>,
 }
 
-/// Output names of a free-flying plant, in order.
-pub const FREE_FLYING_OUTPUTS: [&str; 8] = [
-    "theta", "q", "v_ias", "alpha", "az_fu", "az_wtl", "az_wtr", "wrbm",
-];
-/// Output names of a clamped-wing plant, in order.
-pub const CLAMPED_WING_OUTPUTS: [&str; 2] = ["az_wt", "wrbm"];
-/// Name of the gust input.
-pub const GUST_INPUT: &str = "w_gust";
+/// Output names of free-flying and clamped-wing plants, and the gust input (`crate::signals`).
+pub use crate::signals::{
+    CLAMPED_WING_OUTPUTS, GUST_INPUT, PLANT_OUTPUTS as FREE_FLYING_OUTPUTS,
+};
 
 /// Strip geometry and steady aerodynamics (independent of airspeed and tip mass).
 pub(crate) struct AeroGeometry {

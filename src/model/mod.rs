@@ -28,7 +28,7 @@ mod flutter;
 
 pub use aero::{flap_coefficients, indicial, lag_approximation, theodorsen};
 pub use analysis::{
-    bode_table, frequency_response, frf_peak, gust_peaks, log_grid, model_summary, one_minus_cos,
+    bode_table, frequency_response, frf_peak, gust_peaks, log_grid, model_summary,
     plant_summary, poles, BodeColumn, BodeTable, FrfPeak, GustPeak, ModelSummary, Pole,
     SUMMARY_DT_S, SUMMARY_GUST_HALF_LENGTHS_M,
 };

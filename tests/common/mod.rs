@@ -1,1 +1,5 @@
+//! Shared test problems and helpers; each test file uses a part of them.
+#![allow(dead_code)]
+
 pub mod compleib;
+pub mod xorshift;

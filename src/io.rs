@@ -1,0 +1,127 @@
+//! Atomic result files: every file gustsweep writes goes to a temporary name in its directory first
+//! and is renamed into place, so a failed or interrupted run never leaves a half-written file and
+//! never damages one that was already there. The one implementation of that rule.
+
+use std::path::{Path, PathBuf};
+
+/// A failed write; `path` is the file (or its temporary name) that could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    /// The directory cannot be created.
+    #[error("cannot create {}: {source}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A file (or its temporary name) cannot be written or renamed into place.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// The temporary name of `dir/name` while it is written (hidden, with the process id).
+fn tmp_name(dir: &Path, name: &str) -> PathBuf {
+    dir.join(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Writes `bytes` to `path` through a temporary name beside it and a rename. The directory must
+/// exist.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |f| f.to_string_lossy().into_owned());
+    let tmp = tmp_name(&dir, &name);
+    std::fs::write(&tmp, bytes).map_err(|source| WriteError::Write {
+        path: tmp.clone(),
+        source,
+    })?;
+    std::fs::rename(&tmp, path).map_err(|source| {
+        let _ = std::fs::remove_file(&tmp);
+        WriteError::Write {
+            path: path.to_path_buf(),
+            source,
+        }
+    })
+}
+
+/// Writes a set of files into `dir` (created if missing) as one step: every file goes to its
+/// temporary name first, and only when all are written are they renamed into place; on any failure
+/// the temporary files are removed and no file of the set replaces an existing one (up to a rename
+/// failing halfway, which leaves the earlier ones renamed). Returns the final paths in order.
+pub fn write_set_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathBuf>, WriteError> {
+    std::fs::create_dir_all(dir).map_err(|source| WriteError::CreateDir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut written: Vec<(PathBuf, PathBuf)> = Vec::new();
+    let cleanup = |w: &[(PathBuf, PathBuf)]| {
+        for (tmp, _) in w {
+            let _ = std::fs::remove_file(tmp);
+        }
+    };
+    for (name, bytes) in files {
+        let tmp = tmp_name(dir, name);
+        if let Err(source) = std::fs::write(&tmp, bytes) {
+            cleanup(&written);
+            let _ = std::fs::remove_file(&tmp);
+            return Err(WriteError::Write { path: tmp, source });
+        }
+        written.push((tmp, dir.join(name)));
+    }
+    for (i, (tmp, fin)) in written.iter().enumerate() {
+        if let Err(source) = std::fs::rename(tmp, fin) {
+            cleanup(&written[i..]);
+            return Err(WriteError::Write {
+                path: fin.clone(),
+                source,
+            });
+        }
+    }
+    Ok(written.into_iter().map(|(_, f)| f).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_set_is_written_whole_and_leaves_no_temporary_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("new");
+        let paths = write_set_atomic(&out, &[("a.csv", b"1\n"), ("b.csv", b"2\n")]).unwrap();
+        assert_eq!(paths, vec![out.join("a.csv"), out.join("b.csv")]);
+        assert_eq!(std::fs::read(out.join("b.csv")).unwrap(), b"2\n");
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2);
+        write_atomic(&out.join("a.csv"), b"3\n").unwrap();
+        assert_eq!(std::fs::read(out.join("a.csv")).unwrap(), b"3\n");
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn a_failed_set_keeps_what_was_there() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.csv"), b"old").unwrap();
+        // A directory where the second file should go makes its rename fail... and its write, since
+        // the temporary name is free but the final name is a non-empty directory.
+        std::fs::create_dir(dir.path().join("b.csv")).unwrap();
+        std::fs::write(dir.path().join("b.csv").join("x"), b"").unwrap();
+        let e = write_set_atomic(dir.path(), &[("b.csv", b"new"), ("a.csv", b"new")]).unwrap_err();
+        assert!(e.to_string().starts_with("cannot write "), "{e}");
+        assert_eq!(std::fs::read(dir.path().join("a.csv")).unwrap(), b"old");
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        assert!(names.iter().all(|n| !n.contains(".tmp-")), "{names:?}");
+    }
+}
