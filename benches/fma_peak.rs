@@ -42,17 +42,61 @@ mod x86 {
         };
     }
 
-    fma_loop!(f64_512, "avx512f", __m512d, _mm512_set1_pd, _mm512_fmadd_pd, _mm512_storeu_pd, f64, 8);
-    fma_loop!(f32_512, "avx512f", __m512, _mm512_set1_ps, _mm512_fmadd_ps, _mm512_storeu_ps, f32, 16);
-    fma_loop!(f64_256, "avx2,fma", __m256d, _mm256_set1_pd, _mm256_fmadd_pd, _mm256_storeu_pd, f64, 4);
-    fma_loop!(f32_256, "avx2,fma", __m256, _mm256_set1_ps, _mm256_fmadd_ps, _mm256_storeu_ps, f32, 8);
+    fma_loop!(
+        f64_512,
+        "avx512f",
+        __m512d,
+        _mm512_set1_pd,
+        _mm512_fmadd_pd,
+        _mm512_storeu_pd,
+        f64,
+        8
+    );
+    fma_loop!(
+        f32_512,
+        "avx512f",
+        __m512,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_storeu_ps,
+        f32,
+        16
+    );
+    fma_loop!(
+        f64_256,
+        "avx2,fma",
+        __m256d,
+        _mm256_set1_pd,
+        _mm256_fmadd_pd,
+        _mm256_storeu_pd,
+        f64,
+        4
+    );
+    fma_loop!(
+        f32_256,
+        "avx2,fma",
+        __m256,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_storeu_ps,
+        f32,
+        8
+    );
 
     /// `(lanes, f64 loop, f32 loop)` for this CPU, or `None` without AVX2 + FMA.
     pub fn pick() -> Option<(usize, fn(f64, f64) -> f64, fn(f32, f32) -> f32)> {
         if is_x86_feature_detected!("avx512f") {
-            Some((8, |a, b| unsafe { f64_512(a, b) }, |a, b| unsafe { f32_512(a, b) }))
+            Some((
+                8,
+                |a, b| unsafe { f64_512(a, b) },
+                |a, b| unsafe { f32_512(a, b) },
+            ))
         } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-            Some((4, |a, b| unsafe { f64_256(a, b) }, |a, b| unsafe { f32_256(a, b) }))
+            Some((
+                4,
+                |a, b| unsafe { f64_256(a, b) },
+                |a, b| unsafe { f32_256(a, b) },
+            ))
         } else {
             None
         }

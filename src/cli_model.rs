@@ -76,8 +76,7 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
     for p in [&a.export, &a.bode].into_iter().flatten() {
         crate::cli::check_file_writable(p)?;
     }
-    let plant =
-        model::build_plant(&ac, tip_mass).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let plant = model::build_plant(&ac, tip_mass).map_err(|e| CliError::BadInput(e.to_string()))?;
     let summary = model::plant_summary(&plant).map_err(|e| CliError::Runtime(e.to_string()))?;
     let flutter = if a.flutter {
         let opts = FlutterOptions::range(a.v_min, a.v_max, a.v_steps, tip_mass);

@@ -14,7 +14,9 @@ fn main() {
 /// layer) in exactly that situation, unless the user set the variable. Done first, before any thread
 /// exists, so changing the environment races with nothing.
 fn quiet_vulkan_device_select() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("NODEVICE_SELECT").is_none() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none()
+        && std::env::var_os("NODEVICE_SELECT").is_none()
+    {
         std::env::set_var("NODEVICE_SELECT", "1");
     }
 }

@@ -456,7 +456,9 @@ pub fn write_results(
     }
     let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
     crate::io::write_set_atomic(dir, &files).map_err(|e| match e {
-        crate::io::WriteError::CreateDir { path, source } => ReportError::CreateDir { path, source },
+        crate::io::WriteError::CreateDir { path, source } => {
+            ReportError::CreateDir { path, source }
+        }
         crate::io::WriteError::Write { path, source } => ReportError::Write { path, source },
     })
 }

@@ -334,7 +334,19 @@ fn model_default_tip_mass_fits_the_description() {
     let dir = tempfile::tempdir().unwrap();
     let goland = concat!(env!("CARGO_MANIFEST_DIR"), "/models/goland.toml");
     let o = sweep(
-        &["model", "--aircraft", goland, "--json", "--flutter", "--v-min", "120", "--v-max", "160", "--v-steps", "5"],
+        &[
+            "model",
+            "--aircraft",
+            goland,
+            "--json",
+            "--flutter",
+            "--v-min",
+            "120",
+            "--v-max",
+            "160",
+            "--v-steps",
+            "5",
+        ],
         dir.path(),
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -354,8 +366,19 @@ fn no_wayland_noise_without_xdg_runtime_dir() {
     let dir = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sweep"))
         .args([
-            "--hgust", "8", "--cases", "450g", "--controller", "open-loop", "--t-gust", "3",
-            "--duration", "4.5", "--quiet", "--out", "r",
+            "--hgust",
+            "8",
+            "--cases",
+            "450g",
+            "--controller",
+            "open-loop",
+            "--t-gust",
+            "3",
+            "--duration",
+            "4.5",
+            "--quiet",
+            "--out",
+            "r",
         ])
         .current_dir(dir.path())
         .env_remove("XDG_RUNTIME_DIR")

@@ -4,11 +4,11 @@
 use super::assemble::{build_plant, Plant, GUST_INPUT};
 use super::description::{Aircraft, Configuration};
 use super::ModelError;
+use crate::gust::one_minus_cos;
 use crate::lti::discretize::foh_matrices;
 use crate::lti::{Continuous, Mat, StateSpace};
 use nalgebra::Complex;
 use serde::Serialize;
-use crate::gust::one_minus_cos;
 
 /// One pole of a system.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -81,9 +81,7 @@ pub struct Plant {
 }
 
 /// Output names of free-flying and clamped-wing plants, and the gust input (`crate::signals`).
-pub use crate::signals::{
-    CLAMPED_WING_OUTPUTS, GUST_INPUT, PLANT_OUTPUTS as FREE_FLYING_OUTPUTS,
-};
+pub use crate::signals::{CLAMPED_WING_OUTPUTS, GUST_INPUT, PLANT_OUTPUTS as FREE_FLYING_OUTPUTS};
 
 /// Strip geometry and steady aerodynamics (independent of airspeed and tip mass).
 pub(crate) struct AeroGeometry {
