@@ -186,21 +186,20 @@ pub fn default_bundle() -> Result<Bundle, CliError> {
     crate::synth::reference_bundle().map_err(CliError::runtime)
 }
 
+/// The bundle of a sweep and the SHA-256 of its JSON text as read (the file given, or the embedded
+/// `bundles/reference.json`), so `run.json` names exactly the bytes that were used.
 fn load_bundle(path: &Option<PathBuf>) -> Result<(Bundle, String), CliError> {
-    match path {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| CliError::bad(format!("cannot read bundle {}: {e}", p.display())))?;
-            let b = Bundle::from_json_str(&text)
-                .map_err(|e| CliError::bad(format!("bundle {}: {e}", p.display())))?;
-            Ok((b, Bundle::sha256_hex(&text)))
-        }
-        None => {
-            let b = default_bundle()?;
-            let text = b.to_json_string();
-            Ok((b, Bundle::sha256_hex(&text)))
-        }
-    }
+    let text = match path {
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| CliError::bad(format!("cannot read bundle {}: {e}", p.display())))?,
+        None => crate::synth::REFERENCE_BUNDLE_JSON.to_string(),
+    };
+    let b = match path {
+        Some(p) => Bundle::from_json_str(&text)
+            .map_err(|e| CliError::bad(format!("bundle {}: {e}", p.display())))?,
+        None => default_bundle()?,
+    };
+    Ok((b, Bundle::sha256_hex(&text)))
 }
 
 /// Everything a sweep needs, validated.

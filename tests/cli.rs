@@ -105,6 +105,11 @@ fn main_job_writes_the_four_result_files_with_the_documented_columns() {
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(info["backend"], "cpu");
     assert_eq!(info["bundle_sha256"].as_str().unwrap().len(), 64);
+    // The hash names the embedded file's bytes (issue 12: it was taken of a re-serialisation).
+    assert_eq!(
+        info["bundle_sha256"].as_str().unwrap(),
+        gustsweep::bundle::Bundle::sha256_hex(gustsweep::synth::REFERENCE_BUNDLE_JSON)
+    );
     assert!(info["scenario_steps_per_s"].as_f64().unwrap() > 0.0);
     let svg = std::fs::read_to_string(out.join("envelope.svg")).unwrap();
     assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"));

@@ -1,0 +1,370 @@
+//! The checks a bundle passes before it is used or written: signals, plant family, mass grid, MDFs,
+//! controllers and parameters. Errors name the system or field.
+
+use super::{field_err, sys_err, Bundle, BundleError, System};
+use super::{COMMANDS, MASS_TOLERANCE_KG, MEASURED_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUTS};
+use crate::lti::{Continuous, StateSpace};
+
+// ------------------------------------------------------------------------------------------------
+
+fn check_plant_signals(p: &StateSpace<Continuous>, at: &str) -> Result<(), BundleError> {
+    for (kind, names, required) in [
+        ("input", p.inputs(), &PLANT_INPUTS[..]),
+        ("output", p.outputs(), &PLANT_OUTPUTS[..]),
+    ] {
+        for n in names {
+            if !required.contains(&n.as_str()) {
+                return Err(BundleError::UnknownSignal {
+                    system: at.to_string(),
+                    kind,
+                    name: n.clone(),
+                    allowed: format!("plant {kind}s are {}", required.join(", ")),
+                });
+            }
+        }
+        for r in required {
+            if !names.iter().any(|n| n == r) {
+                return Err(sys_err(
+                    at,
+                    format!(
+                        "missing plant {kind} '{r}' (a plant has {kind}s {})",
+                        required.join(", ")
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_same_family(
+    p: &StateSpace<Continuous>,
+    at: &str,
+    r: &StateSpace<Continuous>,
+    rat: &str,
+) -> Result<(), BundleError> {
+    if p.n_states() != r.n_states() {
+        return Err(sys_err(
+            at,
+            format!(
+                "{} states but {rat} has {} (all plants must share one state basis)",
+                p.n_states(),
+                r.n_states()
+            ),
+        ));
+    }
+    for (kind, a, b) in [
+        ("inputs", p.inputs(), r.inputs()),
+        ("outputs", p.outputs(), r.outputs()),
+        ("states", p.states(), r.states()),
+    ] {
+        if a != b {
+            return Err(sys_err(
+                at,
+                format!("{kind} [{}] differ from those of {rat} [{}] (same names in the same order required)", a.join(", "), b.join(", ")),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// First entry where two equally shaped plants differ by more than 1e-9 relative to the matrix scale.
+fn plant_difference(p: &StateSpace<Continuous>, q: &StateSpace<Continuous>) -> Option<String> {
+    for (name, x, y) in [
+        ("a", p.a(), q.a()),
+        ("b", p.b(), q.b()),
+        ("c", p.c(), q.c()),
+        ("d", p.d(), q.d()),
+    ] {
+        let scale = 1.0 + x.amax().max(y.amax());
+        for i in 0..x.nrows() {
+            for j in 0..x.ncols() {
+                if (x[(i, j)] - y[(i, j)]).abs() > 1e-9 * scale {
+                    return Some(format!(
+                        "matrix {name} entry ({i}, {j}): {} vs {}",
+                        x[(i, j)],
+                        y[(i, j)]
+                    ));
+                }
+            }
+        }
+    }
+    None
+}
+
+fn check_label(label: &str, at: &str) -> Result<(), BundleError> {
+    let t = label.trim();
+    if t.is_empty() || t != label {
+        return Err(field_err(
+            at,
+            format!("label '{label}' must be non-empty without surrounding spaces"),
+        ));
+    }
+    if label.contains([',', ':', '"'])
+        || label.parse::<usize>().is_ok()
+        || ["all", "none"].contains(&label.to_ascii_lowercase().as_str())
+    {
+        return Err(field_err(
+            at,
+            format!("label '{label}' must not contain ',', ':' or '\"', be a number, 'all' or 'none' (it is used in --cases lists)"),
+        ));
+    }
+    Ok(())
+}
+
+/// Controller inputs are measured outputs, its outputs exactly the commands.
+fn check_controller(k: &System, at: &str) -> Result<(), BundleError> {
+    let at = at.to_string();
+    for n in k.inputs() {
+        if !MEASURED_OUTPUTS.contains(&n.as_str()) {
+            return Err(BundleError::UnknownSignal {
+                system: at,
+                kind: "input",
+                name: n.clone(),
+                allowed: format!(
+                    "controller inputs are measured outputs: {}",
+                    MEASURED_OUTPUTS.join(", ")
+                ),
+            });
+        }
+    }
+    for n in k.outputs() {
+        if !COMMANDS.contains(&n.as_str()) {
+            return Err(BundleError::UnknownSignal {
+                system: at,
+                kind: "output",
+                name: n.clone(),
+                allowed: format!(
+                    "controller outputs are exactly the commands {}",
+                    COMMANDS.join(", ")
+                ),
+            });
+        }
+    }
+    if k.n_outputs() != COMMANDS.len() {
+        return Err(sys_err(
+            &at,
+            format!(
+                "a controller has exactly the outputs {} (any order), got [{}]",
+                COMMANDS.join(", "),
+                k.outputs().join(", ")
+            ),
+        ));
+    }
+    Ok(())
+}
+
+impl Bundle {
+    /// Checks everything that the types do not: positive airspeed; case labels and masses; every
+    /// plant has exactly the plant signals and all plants (cases and grid) share the state count and
+    /// the signal names; the mass grid increases strictly and contains every design-case mass with the
+    /// same plant; MDF inputs are measured outputs or commands and an MDF has one output; controller
+    /// inputs are measured outputs and its outputs are exactly `u_ail`, `u_rud`; evaluator and
+    /// switching parameters in range. Errors name the system or field.
+    pub fn validate(&self) -> Result<(), BundleError> {
+        self.validate_cases()?;
+        self.validate_family()?;
+        self.validate_systems()?;
+        self.validate_parameters()
+    }
+
+    /// Name, airspeed, case labels and masses.
+    fn validate_cases(&self) -> Result<(), BundleError> {
+        if self.name.trim().is_empty() {
+            return Err(field_err("name", "must not be empty"));
+        }
+        if !(self.airspeed_mps.is_finite() && self.airspeed_mps > 0.0) {
+            return Err(field_err(
+                "airspeed_mps",
+                format!("must be positive, got {} m/s", self.airspeed_mps),
+            ));
+        }
+        if self.cases.is_empty() {
+            return Err(field_err(
+                "cases",
+                "a bundle needs at least one design case",
+            ));
+        }
+        for (i, c) in self.cases.iter().enumerate() {
+            let at = format!("cases[{i}]");
+            check_label(&c.label, &format!("{at}.label"))?;
+            if self.cases[..i].iter().any(|o| o.label == c.label) {
+                return Err(field_err(
+                    &format!("{at}.label"),
+                    format!("label '{}' is used twice", c.label),
+                ));
+            }
+            if !(c.tip_mass_kg.is_finite() && c.tip_mass_kg >= 0.0) {
+                return Err(field_err(
+                    &format!("{at}.tip_mass_kg"),
+                    format!("must be >= 0 kg, got {}", c.tip_mass_kg),
+                ));
+            }
+            if let Some(o) = self.cases[..i]
+                .iter()
+                .position(|o| (o.tip_mass_kg - c.tip_mass_kg).abs() <= MASS_TOLERANCE_KG)
+            {
+                return Err(field_err(
+                    &format!("{at}.tip_mass_kg"),
+                    format!("{} kg is also the mass of cases[{o}]", c.tip_mass_kg),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Plant family: signals and shapes of every plant, the mass grid and its design-case masses.
+    fn validate_family(&self) -> Result<(), BundleError> {
+        let reference = &self.cases[0].plant;
+        for (i, c) in self.cases.iter().enumerate() {
+            let at = format!("cases[{i}].plant");
+            check_plant_signals(&c.plant, &at)?;
+            check_same_family(&c.plant, &at, reference, "cases[0].plant")?;
+        }
+        if self.mass_grid.is_empty() {
+            return Err(field_err(
+                "mass_grid",
+                "must not be empty (omit it to use the design cases)",
+            ));
+        }
+        for (j, g) in self.mass_grid.iter().enumerate() {
+            let at = format!("mass_grid[{j}].plant");
+            if !(g.tip_mass_kg.is_finite() && g.tip_mass_kg >= 0.0) {
+                return Err(field_err(
+                    &format!("mass_grid[{j}].tip_mass_kg"),
+                    format!("must be >= 0 kg, got {}", g.tip_mass_kg),
+                ));
+            }
+            if j > 0 && g.tip_mass_kg <= self.mass_grid[j - 1].tip_mass_kg {
+                return Err(field_err(
+                    "mass_grid",
+                    format!(
+                        "tip masses must increase strictly: mass_grid[{}] = {} kg, mass_grid[{j}] = {} kg",
+                        j - 1,
+                        self.mass_grid[j - 1].tip_mass_kg,
+                        g.tip_mass_kg
+                    ),
+                ));
+            }
+            check_plant_signals(&g.plant, &at)?;
+            check_same_family(&g.plant, &at, reference, "cases[0].plant")?;
+        }
+        for (i, c) in self.cases.iter().enumerate() {
+            let Some(j) = self
+                .mass_grid
+                .iter()
+                .position(|g| (g.tip_mass_kg - c.tip_mass_kg).abs() <= MASS_TOLERANCE_KG)
+            else {
+                return Err(field_err(
+                    "mass_grid",
+                    format!(
+                        "does not contain the tip mass {} kg of cases[{i}] ('{}')",
+                        c.tip_mass_kg, c.label
+                    ),
+                ));
+            };
+            if let Some(diff) = plant_difference(&self.mass_grid[j].plant, &c.plant) {
+                return Err(sys_err(
+                    &format!("mass_grid[{j}].plant"),
+                    format!(
+                        "differs from cases[{i}].plant at the same tip mass {} kg: {diff}",
+                        c.tip_mass_kg
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// MDFs and controllers.
+    fn validate_systems(&self) -> Result<(), BundleError> {
+        let mut mdf_inputs: Vec<&str> = MEASURED_OUTPUTS.to_vec();
+        mdf_inputs.extend(COMMANDS);
+        for (i, c) in self.cases.iter().enumerate() {
+            if let Some(q) = &c.mdf {
+                let at = format!("cases[{i}].mdf");
+                for n in q.inputs() {
+                    if !mdf_inputs.contains(&n.as_str()) {
+                        return Err(BundleError::UnknownSignal {
+                            system: at,
+                            kind: "input",
+                            name: n.clone(),
+                            allowed: format!(
+                                "MDF inputs are measured outputs or commands: {}",
+                                mdf_inputs.join(", ")
+                            ),
+                        });
+                    }
+                }
+                if q.n_inputs() == 0 {
+                    return Err(sys_err(&at, "an MDF needs at least one input"));
+                }
+                if q.n_outputs() != 1 {
+                    return Err(sys_err(
+                        &at,
+                        format!(
+                            "an MDF has exactly one output (the residual r_i), got {}",
+                            q.n_outputs()
+                        ),
+                    ));
+                }
+            }
+            if let Some(k) = &c.controller {
+                check_controller(k, &format!("cases[{i}].controller"))?;
+            }
+        }
+        if let Some(k) = &self.robust_controller {
+            check_controller(k, "robust_controller")?;
+        }
+        Ok(())
+    }
+
+    /// Evaluator and switching parameters.
+    fn validate_parameters(&self) -> Result<(), BundleError> {
+        // Parameters (paper Eq. 19: alpha >= 0, beta > 0, lambda > 0).
+        let e = &self.evaluator;
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !(e.alpha.is_finite() && e.alpha >= 0.0) {
+            return Err(field_err(
+                "evaluator.alpha",
+                format!("must be >= 0, got {}", e.alpha),
+            ));
+        }
+        if !pos(e.beta) {
+            return Err(field_err(
+                "evaluator.beta",
+                format!("must be > 0, got {}", e.beta),
+            ));
+        }
+        if !pos(e.lambda_per_s) {
+            return Err(field_err(
+                "evaluator.lambda_per_s",
+                format!("must be > 0 1/s, got {}", e.lambda_per_s),
+            ));
+        }
+        let s = &self.switching;
+        if !pos(s.omega0_rad_s) {
+            return Err(field_err(
+                "switching.omega0_rad_s",
+                format!("must be > 0 rad/s, got {}", s.omega0_rad_s),
+            ));
+        }
+        if !pos(s.zeta) {
+            return Err(field_err(
+                "switching.zeta",
+                format!("must be > 0, got {}", s.zeta),
+            ));
+        }
+        if s.initial_case >= self.cases.len() {
+            return Err(field_err(
+                "switching.initial_case",
+                format!(
+                    "{} is not a case index (0-based; the bundle has {} cases)",
+                    s.initial_case,
+                    self.cases.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
