@@ -506,10 +506,7 @@ fn loglog_svg(title: &str, x: &[f64], series: &[(String, Vec<f64>)]) -> String {
     );
     let px = |v: f64| ml + (lx(v) - x0) / (x1 - x0) * (w - ml - mr);
     let py = |v: f64| mt + (y1 - lx(v).clamp(y0, y1)) / (y1 - y0) * (h - mt - mb);
-    let colours = [
-        "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-        "#17becf",
-    ];
+    let colours = crate::report::plot::PALETTE;
     let mut s = format!(
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{ml}" y="22" font-size="14">{title}</text>"#
     );

@@ -54,14 +54,8 @@ fn opt(v: Option<f64>) -> String {
     v.map_or_else(String::new, num)
 }
 
-/// CSV text quoting (only when needed).
-fn cell(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
+// CSV text quoting (only when needed): the one escaper of the result files.
+use crate::report::csv_field as cell;
 
 // ---------------------------------------------------------------------------------------------
 // Gap matrix
@@ -91,9 +85,7 @@ pub fn gap_csv(g: &GapMatrix) -> String {
     s
 }
 
-const PALETTE: [&str; 8] = [
-    "#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
-];
+use crate::report::plot::PALETTE;
 
 /// Heat-map colour for t in [0, 1] (dark blue -> yellow).
 fn heat(t: f64) -> String {

@@ -1,0 +1,231 @@
+//! Results (DESIGN.md §4.2): `scenarios.csv`, `envelope.csv`, `run.json`, `envelope.svg` and, on
+//! request, `histories.csv`; the WRBM envelopes over the swept gust half-lengths; reading results back
+//! and merging shard directories (`sweep merge`, DESIGN.md §6); a one-screen summary table.
+//!
+//! Every file is first written under a temporary name (`.<name>.tmp-<pid>`) in the output directory
+//! and renamed when all are complete, so an interrupted run leaves no half-written file that looks
+//! whole. Row order is canonical (scenario id, then controller mode in run order with `open-loop`
+//! first), so a merged set of shards writes the same bytes as the unsharded run.
+//!
+//! `histories.csv` is in long format: columns `scenario`, `controller`, `t_s`, then the named
+//! columns of the histories (the same names, in the same order, for every history), one line per
+//! history and time step.
+//!
+//! Files: `envelope` (canonical order, envelopes), `csv` (CSV text), `write` (the result set),
+//! `merge` (reading back, joining shards), `summary` (the terminal table), `plot` (SVG, the one
+//! palette and tick set of every plot gustsweep draws).
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// Status of a run that finished normally; any other status excludes the row from the envelopes.
+pub const STATUS_OK: &str = "ok";
+
+/// Label of the open-loop reference mode.
+pub const OPEN_LOOP: &str = "open-loop";
+
+/// Columns of `scenarios.csv`, in order.
+pub const SCENARIO_COLUMNS: [&str; 14] = [
+    "scenario",
+    "hgust_m",
+    "amplitude_mps",
+    "amplitude_spec",
+    "mass_trajectory",
+    "tip_mass_at_gust_kg",
+    "controller",
+    "wrbm_peak_nm",
+    "wrbm_peak_pos_nm",
+    "wrbm_peak_neg_nm",
+    "wrbm_peak_ol_nm",
+    "reduction_pct",
+    "case_selected_at_gust",
+    "status",
+];
+
+/// Columns of `envelope.csv`, in order.
+pub const ENVELOPE_COLUMNS: [&str; 11] = [
+    "mass_trajectory",
+    "amplitude_spec",
+    "amplitude_mps",
+    "controller",
+    "wrbm_env_ol_nm",
+    "wrbm_env_cl_nm",
+    "reduction_pct",
+    "hgust_crit_ol_m",
+    "hgust_crit_cl_m",
+    "n_hgust",
+    "n_flagged",
+];
+
+/// Errors of the `report` module; messages name the file or directory.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The output directory cannot be created.
+    #[error("cannot create output directory {}: {source}", path.display())]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A result file cannot be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A result file cannot be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A result file that does not parse.
+    #[error("{}: {message}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the line where known.
+        message: String,
+    },
+    /// Rows or histories that contradict each other.
+    #[error("{what}: {reason}")]
+    Invalid {
+        /// What was checked.
+        what: String,
+        /// Why it was refused.
+        reason: String,
+    },
+    /// Shard directories that cannot be merged.
+    #[error("merge: {0}")]
+    Merge(String),
+}
+
+/// One row of `scenarios.csv`: one scenario under one controller mode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioRow {
+    /// Scenario id in the full grid.
+    pub scenario: usize,
+    /// Gust half-length H [m].
+    pub hgust_m: f64,
+    /// Peak gust velocity U_gust,max [m/s].
+    pub amplitude_mps: f64,
+    /// The amplitude as specified (`1`, `2%U`, `cs25:17.07:1`); envelopes group by it.
+    pub amplitude_spec: String,
+    /// Mass trajectory label (`450g`, `375g`, `ramp:450g..150g@60s`).
+    pub mass_trajectory: String,
+    /// Tip mass at the gust start [kg].
+    pub tip_mass_at_gust_kg: f64,
+    /// Controller mode label (`open-loop`, `matched`, `mmac`, `fixed:450g`).
+    pub controller: String,
+    /// Peak incremental WRBM `max_t>=t_gust |wrbm(t) - wrbm(t_gust)|` [N m].
+    pub wrbm_peak_nm: f64,
+    /// Largest positive increment `max (wrbm(t) - wrbm(t_gust))` [N m].
+    pub wrbm_peak_pos_nm: f64,
+    /// Largest negative increment `min (wrbm(t) - wrbm(t_gust))` [N m] (<= 0).
+    pub wrbm_peak_neg_nm: f64,
+    /// Peak of the open-loop run of the same scenario [N m].
+    pub wrbm_peak_ol_nm: f64,
+    /// `100 (1 - wrbm_peak / wrbm_peak_ol)` [%].
+    pub reduction_pct: f64,
+    /// Label of the case whose controller dominates at the gust start (empty for open loop).
+    pub case_selected_at_gust: String,
+    /// `ok`, `diverged`, `unstable`, ...
+    pub status: String,
+}
+
+/// One row of `envelope.csv`: a mass trajectory, amplitude and controller mode over all swept H.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvelopeRow {
+    /// Mass trajectory label.
+    pub mass_trajectory: String,
+    /// Amplitude as specified.
+    pub amplitude_spec: String,
+    /// Peak gust velocity [m/s] (for an H-dependent amplitude such as cs25: the one at `hgust_crit_ol_m`).
+    pub amplitude_mps: f64,
+    /// Controller mode label.
+    pub controller: String,
+    /// Open-loop envelope: max over H of the open-loop peaks [N m].
+    pub wrbm_env_ol_nm: f64,
+    /// Closed-loop envelope: max over H of the peaks of this mode [N m].
+    pub wrbm_env_cl_nm: f64,
+    /// `100 (1 - env_cl / env_ol)` [%].
+    pub reduction_pct: f64,
+    /// H where the open-loop envelope is reached [m].
+    pub hgust_crit_ol_m: f64,
+    /// H where the closed-loop envelope is reached [m].
+    pub hgust_crit_cl_m: f64,
+    /// Number of H values in the envelope (rows with status ok).
+    pub n_hgust: usize,
+    /// Number of rows left out because their status was not ok (or a peak was not finite).
+    pub n_flagged: usize,
+}
+
+/// Facts about a run, written as `run.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunInfo {
+    /// gustsweep version.
+    pub version: String,
+    /// Bundle name.
+    pub bundle_name: String,
+    /// SHA-256 of the bundle JSON (hex).
+    pub bundle_sha256: String,
+    /// Backend actually used (`cpu`, `gpu`; `cpu+gpu` after merging mixed shards).
+    pub backend: String,
+    /// Adapter actually used (GPU name or CPU description).
+    pub adapter: String,
+    /// Driver (GPU driver info; empty on the CPU).
+    pub driver: String,
+    /// `f64` or `f32`.
+    pub precision: String,
+    /// Integration step [s].
+    pub dt_s: f64,
+    /// Time steps per run.
+    pub steps: u64,
+    /// Scenarios in this run (this shard).
+    pub n_scenarios: usize,
+    /// Runs = scenarios x modes in this run.
+    pub n_runs: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// `K/N` when this is a shard, `None` for a whole grid.
+    pub shard: Option<String>,
+    /// Wall time of the simulation [s] (sum over shards after merging).
+    pub wall_time_s: f64,
+    /// Scenario-steps per second (wall-time weighted mean over shards after merging).
+    pub scenario_steps_per_s: f64,
+    /// Rows whose status is not ok.
+    pub n_flagged: usize,
+}
+
+/// A time history of one run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct History {
+    /// Scenario id.
+    pub scenario: usize,
+    /// Controller mode label.
+    pub controller: String,
+    /// Time [s].
+    pub t_s: Vec<f64>,
+    /// Named columns (name with unit, e.g. `wrbm_nm`), each as long as `t_s`.
+    pub columns: Vec<(String, Vec<f64>)>,
+}
+
+mod csv;
+mod envelope;
+mod merge;
+pub mod plot;
+mod summary;
+mod write;
+
+pub(crate) use csv::csv_field;
+pub use envelope::envelopes;
+pub use merge::{merge, read_run_json, read_scenarios_csv};
+pub use plot::{envelope_svg, SVG_MAX_PANELS};
+pub use summary::{summary_table, SUMMARY_MAX_ROWS};
+pub use write::write_results;

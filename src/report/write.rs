@@ -1,0 +1,55 @@
+//! The result set of a run, written as one atomic step.
+
+use super::csv::{csv_bytes, histories_csv};
+use super::envelope::{canonical, check_unique, envelopes};
+use super::plot::envelope_svg;
+use super::{History, ReportError, RunInfo, ScenarioRow, ENVELOPE_COLUMNS, SCENARIO_COLUMNS};
+use std::path::{Path, PathBuf};
+
+/// Writes the result files into `dir` (created if missing) and returns their paths:
+/// `scenarios.csv` (rows in canonical order), `envelope.csv` ([`envelopes`] of the rows), `run.json`,
+/// `envelope.svg` and, when `histories` is not empty, `histories.csv`. Everything is checked and
+/// rendered before the directory is touched (duplicate rows or inconsistent histories write
+/// nothing); each file goes to a temporary name first and all are renamed at the end.
+pub fn write_results(
+    dir: &Path,
+    rows: &[ScenarioRow],
+    info: &RunInfo,
+    histories: &[History],
+) -> Result<Vec<PathBuf>, ReportError> {
+    let rows = canonical(rows);
+    check_unique(&rows)?;
+    let env = envelopes(&rows);
+    let mut files: Vec<(&str, Vec<u8>)> = vec![
+        (
+            "scenarios.csv",
+            csv_bytes(&rows, &SCENARIO_COLUMNS, "scenarios.csv")?,
+        ),
+        (
+            "envelope.csv",
+            csv_bytes(&env, &ENVELOPE_COLUMNS, "envelope.csv")?,
+        ),
+        ("run.json", {
+            let mut j = serde_json::to_string_pretty(info).map_err(|e| ReportError::Invalid {
+                what: "run.json".into(),
+                reason: e.to_string(),
+            })?;
+            j.push('\n');
+            j.into_bytes()
+        }),
+        (
+            "envelope.svg",
+            envelope_svg(&rows, &info.bundle_name).into_bytes(),
+        ),
+    ];
+    if !histories.is_empty() {
+        files.push(("histories.csv", histories_csv(histories)?));
+    }
+    let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
+    crate::io::write_set_atomic(dir, &files).map_err(|e| match e {
+        crate::io::WriteError::CreateDir { path, source } => {
+            ReportError::CreateDir { path, source }
+        }
+        crate::io::WriteError::Write { path, source } => ReportError::Write { path, source },
+    })
+}
