@@ -333,7 +333,8 @@ fn tip_mass_at(r: RunParams, t: f32) -> f32 {
         return r.mass_from_kg;
     }
     let f = clamp((t - r.ramp_t0_s) / r.ramp_duration_s, 0.0, 1.0);
-    return r.mass_from_kg + (r.mass_to_kg - r.mass_from_kg) * f;
+    // The CPU twin's formula (trajectory.rs): exact at both ends of the ramp.
+    return (1.0 - f) * r.mass_from_kg + f * r.mass_to_kg;
 }
 
 struct GridW {

@@ -5,11 +5,9 @@
 
 use crate::bundle::Bundle;
 use crate::engine::batch::{mode, status, NO_CASE};
-use crate::engine::{
-    build_batch, BackendChoice, CpuBackend, MassSpec, Precision, RunSpec, SimSettings,
-};
+use crate::engine::{build_batch, BackendChoice, CpuBackend, Precision, RunSpec, SimSettings};
 use crate::report::{self, RunInfo, ScenarioRow};
-use crate::scenario::{self, ControllerMode, MassTrajectory, SweepOverrides, SweepSpec};
+use crate::scenario::{self, ControllerMode, SweepOverrides, SweepSpec};
 use clap::{Args, Parser, Subcommand};
 use std::ffi::OsString;
 use std::path::PathBuf;
@@ -230,24 +228,6 @@ fn mode_code(m: &ControllerMode) -> (u32, usize) {
     }
 }
 
-fn mass_spec(m: &MassTrajectory, case_kg: &[f64]) -> MassSpec {
-    match m {
-        MassTrajectory::Case(i) => MassSpec::constant(case_kg[*i]),
-        MassTrajectory::Constant { tip_mass_kg } => MassSpec::constant(*tip_mass_kg),
-        MassTrajectory::Ramp {
-            from_kg,
-            to_kg,
-            t_start_s,
-            duration_s,
-        } => MassSpec {
-            from_kg: *from_kg,
-            to_kg: *to_kg,
-            t_start_s: *t_start_s,
-            duration_s: *duration_s,
-        },
-    }
-}
-
 /// Checks that `dir` can be created or written without creating anything: an existing directory
 /// must accept a file; otherwise its nearest existing ancestor must be a writable directory.
 fn check_writable(dir: &std::path::Path) -> Result<(), CliError> {
@@ -417,7 +397,7 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             runs.push(RunSpec {
                 hgust_m: s.hgust_m,
                 amplitude_mps: s.amplitude_mps,
-                mass: mass_spec(&s.mass, &case_kg),
+                mass: s.mass.mass_spec(&case_kg),
                 mode: code,
                 fixed_case: fixed,
             });

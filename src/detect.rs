@@ -30,6 +30,7 @@ use crate::synth::mdf::{
     frequency_grid, gain, internal_form, io_scaling, synthesize_mdfs, MdfError, MdfOptions,
     MdfSynthesis, SampledModel,
 };
+use crate::trajectory::nearest_case;
 
 /// Errors of the detection study; messages name the case, condition or option.
 #[derive(Debug, thiserror::Error)]
@@ -403,17 +404,6 @@ pub struct DetectionMetrics {
     pub mean_lag_s: Option<f64>,
 }
 
-/// Index of the design case nearest to `kg` (first on ties).
-pub fn nearest_case(case_kg: &[f64], kg: f64) -> usize {
-    let mut b = 0;
-    for (i, m) in case_kg.iter().enumerate() {
-        if (m - kg).abs() < (case_kg[b] - kg).abs() - 1e-12 {
-            b = i;
-        }
-    }
-    b
-}
-
 /// The selection `s*` of Eq. 22 at every step from evaluated residuals, as the engine forms it
 /// (smallest `r_e`; ties keep the previous choice; starts at `initial`).
 pub fn selections(r_e: &[Vec<f64>], initial: usize) -> Vec<usize> {
@@ -451,7 +441,7 @@ pub fn metrics(
     let expected: Vec<usize> = h
         .tip_mass_kg
         .iter()
-        .map(|&m| nearest_case(case_kg, m))
+        .map(|&m| nearest_case(m, case_kg))
         .collect();
     let expected_end = expected.get(last).copied().unwrap_or(0);
     let t90_s = (0..n)
@@ -784,20 +774,6 @@ pub struct StudyRow {
     pub r_rms: Vec<f64>,
 }
 
-/// Mass trajectory label in the scenario module's format.
-fn mass_label(m: &MassSpec) -> String {
-    use crate::scenario::mass_label as ml;
-    if m.duration_s > 0.0 && m.from_kg != m.to_kg {
-        let mut s = format!("ramp:{}..{}@{}s", ml(m.from_kg), ml(m.to_kg), m.duration_s);
-        if m.t_start_s != 0.0 {
-            s.push_str(&format!("+{}s", m.t_start_s));
-        }
-        s
-    } else {
-        ml(m.from_kg)
-    }
-}
-
 use crate::rng::SplitMix;
 
 /// The residual of one MDF driven by measurement noise alone (commands zero), at the engine's rate
@@ -1025,7 +1001,7 @@ pub fn detection_study(
             .collect();
         rows.push(StudyRow {
             condition: c.clone(),
-            mass_label: mass_label(&c.mass),
+            mass_label: c.mass.label(),
             metrics: m,
             s_end: dh.s.iter().map(|s| s[last]).collect(),
             r_rms,
@@ -1115,11 +1091,11 @@ mod tests {
         // After t = 1 s: steps 1..5; correct at 1, 3, 4, 5 (step 2 still selects 450 g).
         assert!((mm.frac_correct - 0.8).abs() < 1e-12);
         assert_eq!(
-            nearest_case(&[0.45, 0.30, 0.15], 0.375),
+            nearest_case(0.375, &[0.45, 0.30, 0.15]),
             0,
             "ties go to the first case"
         );
-        assert_eq!(nearest_case(&[0.45, 0.30, 0.15], 0.2), 2);
+        assert_eq!(nearest_case(0.2, &[0.45, 0.30, 0.15]), 2);
     }
 
     #[test]

@@ -36,19 +36,9 @@ fn write_atomic(dir: &Path, name: &str, text: &str) -> Result<PathBuf, DetectRep
     Ok(paths.remove(0))
 }
 
-/// A tip mass [kg] for a CSV cell: rounded to 1e-9 kg so grid masses such as 3 x 0.075 read `0.225`.
-fn kg(m: f64) -> String {
-    num((m * 1e9).round() / 1e9)
-}
-
-/// Shortest round-trip decimal: plain for 1e-4 <= |x| < 1e15 (and 0), exponent form otherwise.
-fn num(x: f64) -> String {
-    if x == 0.0 || (x.abs() >= 1e-4 && x.abs() < 1e15) || !x.is_finite() {
-        format!("{x}")
-    } else {
-        format!("{x:e}")
-    }
-}
+// Tip masses [kg] in cells are rounded to 1e-9 kg (`fmt_num`), so grid masses such as 3 x 0.075
+// read `0.225`; other numbers are shortest round-trip (`num`).
+use crate::format::{fmt_num as kg, num};
 
 fn opt(v: Option<f64>) -> String {
     v.map_or_else(String::new, num)

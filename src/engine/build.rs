@@ -10,38 +10,8 @@ use crate::lti::{Continuous, Discrete, Mat, StateSpace};
 /// The signals the engine wires its loops by (`crate::signals`).
 pub use crate::signals::{COMMANDS, PLANT_INPUTS, WRBM};
 
-/// Tip-mass trajectory of a run.
-#[derive(Copy, Clone, Debug, PartialEq)]
-pub struct MassSpec {
-    /// Tip mass at the start (or constant) [kg].
-    pub from_kg: f64,
-    /// Tip mass at the end of the ramp [kg] (= from_kg for a constant mass).
-    pub to_kg: f64,
-    /// Ramp start [s].
-    pub t_start_s: f64,
-    /// Ramp duration [s] (0 for constant).
-    pub duration_s: f64,
-}
-
-impl MassSpec {
-    /// A constant tip mass [kg].
-    pub fn constant(kg: f64) -> Self {
-        Self {
-            from_kg: kg,
-            to_kg: kg,
-            t_start_s: 0.0,
-            duration_s: 0.0,
-        }
-    }
-    /// Tip mass at time t [s].
-    pub fn at(&self, t_s: f64) -> f64 {
-        if self.duration_s <= 0.0 {
-            return self.from_kg;
-        }
-        let f = ((t_s - self.t_start_s) / self.duration_s).clamp(0.0, 1.0);
-        self.from_kg + (self.to_kg - self.from_kg) * f
-    }
-}
+/// The tip-mass trajectory of a run (`crate::trajectory`).
+pub use crate::trajectory::MassSpec;
 
 /// One run to simulate: a scenario under one controller mode.
 #[derive(Copy, Clone, Debug, PartialEq)]
@@ -289,7 +259,7 @@ pub fn build_batch(
             run_slot.push(u32_of(j, "slot")?);
             continue;
         }
-        let (i, j, theta) = super::cpu::grid_weight(&grid_kg, kg);
+        let (i, j, theta) = crate::trajectory::grid_weight(&grid_kg, kg);
         let lerp = |a: &Mat, b2: &Mat| a * (1.0 - theta) + b2 * theta;
         slot_mats.push(DiscretePlant {
             phi: lerp(&disc[i].phi, &disc[j].phi),

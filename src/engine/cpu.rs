@@ -279,26 +279,8 @@ pub fn tip_mass_at(r: &RunParams, t_s: f64) -> f64 {
     .at(t_s)
 }
 
-/// Grid interval and weight for a tip mass: plant = (1 - theta) P[i] + theta P[i + 1].
-pub fn grid_weight(grid_kg: &[f64], m: f64) -> (usize, usize, f64) {
-    let n = grid_kg.len();
-    if n == 1 || m <= grid_kg[0] {
-        return (0, 0, 0.0);
-    }
-    if m >= grid_kg[n - 1] {
-        return (n - 1, n - 1, 0.0);
-    }
-    let mut i = 0;
-    while i + 2 < n && m >= grid_kg[i + 1] {
-        i += 1;
-    }
-    let theta = (m - grid_kg[i]) / (grid_kg[i + 1] - grid_kg[i]);
-    if theta == 0.0 {
-        (i, i, 0.0)
-    } else {
-        (i, i + 1, theta)
-    }
-}
+/// Grid interval and weight of a tip mass (`crate::trajectory`).
+pub use crate::trajectory::grid_weight;
 
 impl CpuBackend {
     /// Simulates every run of the batch in precision `T`; records histories of the runs listed in

@@ -5,6 +5,7 @@
 use super::error::{field_err, parse_err, ScenarioError};
 use super::tokens::{fmt_num, parse_angle_value, parse_seconds};
 use crate::gust;
+use crate::trajectory::MassSpec;
 
 /// Largest tip mass accepted anywhere in a sweep [kg]: the reference family's fixed Ritz basis is
 /// verified up to 900 g (reference-model NOTE §3: 1.1 % WRBM FRF error at 900 g).
@@ -38,10 +39,7 @@ pub enum MassTrajectory {
     },
 }
 
-/// Formats a mass [kg] as grams for labels: `0.45` → `450g`, `0.4375` → `437.5g`.
-pub fn mass_label(kg: f64) -> String {
-    format!("{}g", fmt_num(kg * 1000.0))
-}
+pub use crate::format::mass_label;
 
 impl MassTrajectory {
     /// Label used in result files: the case label (`450g`), a constant mass (`375g`) or a ramp
@@ -89,16 +87,28 @@ impl MassTrajectory {
                 case_masses_kg[*i]
             }
             MassTrajectory::Constant { tip_mass_kg } => *tip_mass_kg,
+            MassTrajectory::Ramp { .. } => self.mass_spec(case_masses_kg).at(t_s),
+        }
+    }
+
+    /// The trajectory as the engine steps it (one formula for the engine and the result columns).
+    ///
+    /// Panics if a `Case` index is out of range (as [`MassTrajectory::tip_mass_at`]).
+    pub fn mass_spec(&self, case_masses_kg: &[f64]) -> MassSpec {
+        match self {
+            MassTrajectory::Case(i) => MassSpec::constant(case_masses_kg[*i]),
+            MassTrajectory::Constant { tip_mass_kg } => MassSpec::constant(*tip_mass_kg),
             MassTrajectory::Ramp {
                 from_kg,
                 to_kg,
                 t_start_s,
                 duration_s,
-            } => {
-                let s = ((t_s - t_start_s) / duration_s).clamp(0.0, 1.0);
-                // (1 - s) m0 + s m1 is exactly m0 at s = 0 and m1 at s = 1.
-                (1.0 - s) * from_kg + s * to_kg
-            }
+            } => MassSpec {
+                from_kg: *from_kg,
+                to_kg: *to_kg,
+                t_start_s: *t_start_s,
+                duration_s: *duration_s,
+            },
         }
     }
 
@@ -121,18 +131,7 @@ impl MassTrajectory {
     }
 }
 
-/// Index of the design case whose tip mass is nearest to `mass_kg` (the first on a tie); used for the
-/// `matched` controller of intermediate masses. Panics on an empty list.
-pub fn nearest_case(mass_kg: f64, case_masses_kg: &[f64]) -> usize {
-    assert!(!case_masses_kg.is_empty(), "nearest_case: no design cases");
-    let mut best = 0;
-    for (i, m) in case_masses_kg.iter().enumerate() {
-        if (m - mass_kg).abs() < (case_masses_kg[best] - mass_kg).abs() {
-            best = i;
-        }
-    }
-    best
-}
+pub use crate::trajectory::nearest_case;
 
 // ------------------------------------------------------------------------------------------------
 // Controller modes

@@ -2,16 +2,7 @@
 //! time and angle tokens, evenly spaced values, the tolerance for equal values and the number
 //! format of labels.
 
-/// Formats a number for labels: rounded to 1e-9 and printed in Rust's shortest round-trip form,
-/// so `0.05 * 100` prints `5` and labels parse back to the same value.
-pub(super) fn fmt_num(x: f64) -> String {
-    let r = (x * 1e9).round() / 1e9;
-    if r == 0.0 {
-        "0".to_string()
-    } else {
-        format!("{r}")
-    }
-}
+pub(super) use crate::format::fmt_num;
 
 /// Parses a finite number; the error reason says what was wrong.
 pub(super) fn number(tok: &str) -> Result<f64, String> {
