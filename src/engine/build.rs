@@ -5,6 +5,8 @@ use super::batch::{mode, Batch, BatchHeader, RoutedSys, RunParams, SysDesc, NO_C
 use super::EngineError;
 use crate::bundle::{Bundle, System};
 use crate::lti::discretize::{foh_matrices, zoh_matrices, Hold};
+// The crate's one spectral radius, kept reachable as `engine::build::spectral_radius`.
+pub use crate::lti::linalg::spectral_radius;
 use crate::lti::{Continuous, Discrete, Mat, StateSpace};
 
 /// Names of the plant inputs the engine drives, in the order it drives them.
@@ -181,15 +183,6 @@ pub fn discretise_plant(
         c: p.c().clone(),
         d,
     })
-}
-
-/// Largest eigenvalue modulus (infinite if the eigenvalue iteration fails, so callers treat the
-/// matrix as unstable rather than trusting a number).
-pub fn spectral_radius(a: &Mat) -> f64 {
-    match crate::lti::freq::eigenvalues(a) {
-        Ok(ev) => ev.iter().map(|z| z.norm()).fold(0.0, f64::max),
-        Err(_) => f64::INFINITY,
-    }
 }
 
 /// A filter or controller of the bundle as a discrete system at an integer multiple of dt.

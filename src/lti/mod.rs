@@ -6,12 +6,14 @@
 pub mod bdschur;
 pub mod discretize;
 pub mod freq;
+pub mod linalg;
 pub mod lyap;
 pub mod norms;
 pub mod reduce;
 pub mod riccati;
 pub mod schur;
 mod ss;
+pub mod weighted;
 
 pub use ss::{block_diag, connect, Continuous, Discrete, StateSpace, TimeDomain};
 

@@ -27,6 +27,7 @@
 //! 3x2 block whose U came back 2e-3 off is in the tests), which broke the staircase.
 
 use super::bdschur::solve_quasi_triangular_sylvester;
+use super::linalg::psd_factor;
 use super::lyap::gramians;
 use super::schur::{eigenvalues_of_schur, householder_reflectors, reorder_schur, try_real_schur};
 use super::{LtiError, Mat, StateSpace, TimeDomain};
@@ -321,17 +322,6 @@ fn two_columns(m: &mut Mat, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
     let ld = m.nrows();
     let (left, right) = m.as_mut_slice().split_at_mut(q * ld);
     (&mut left[p * ld..(p + 1) * ld], &mut right[..ld])
-}
-
-/// `L` with `W = L L^T` for a symmetric positive semidefinite `W`: `V diag(sqrt(max(lambda, 0)))`.
-fn psd_factor(w: &Mat) -> Mat {
-    let ws = (w + w.transpose()) * 0.5;
-    let eig = ws.symmetric_eigen();
-    let mut l = eig.eigenvectors;
-    for (j, &lam) in eig.eigenvalues.iter().enumerate() {
-        l.column_mut(j).scale_mut(lam.max(0.0).sqrt());
-    }
-    l
 }
 
 /// Balanced truncation to `order` states by the square-root method (module documentation).

@@ -720,6 +720,7 @@ pub fn dlqr(a: &Mat, b: &Mat, q: &Mat, r: &Mat) -> Result<(Mat, Mat), LtiError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lti::linalg::spectral_radius;
     use crate::lti::lyap::tests::SplitMix;
     use crate::lti::lyap::RealSchur;
     use nalgebra::dmatrix;
@@ -731,14 +732,6 @@ mod tests {
             .iter()
             .map(|l| l.re)
             .fold(f64::MIN, f64::max)
-    }
-    fn spectral_radius(a: &Mat) -> f64 {
-        RealSchur::new(a, "test")
-            .unwrap()
-            .eigenvalues()
-            .iter()
-            .map(|l| l.norm())
-            .fold(0.0, f64::max)
     }
 
     #[test]

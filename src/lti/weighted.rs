@@ -1,0 +1,110 @@
+//! Input-weighted balanced truncation of discrete systems (D. Enns, "Model reduction with balanced
+//! realizations: an error bound and a frequency weighted generalization", IEEE CDC 1984), with the
+//! Gramians by Smith doubling (no Schur form). Written for the MDF reduction (`synth::mdf`, step 6
+//! of its module documentation), whose error contexts the failures carry.
+
+use super::linalg::psd_factor;
+use super::reduce::jacobi_svd;
+use super::{Discrete, LtiError, Mat, StateSpace};
+
+/// A failed step of [`weighted_balancing`] or [`truncate`]: what was being done and the error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{context}: {source}")]
+pub struct WeightedError {
+    /// The step: `controllability Gramian of the filter`, `observability Gramian of the filter`,
+    /// `reduced filter` or `reduced filter states`.
+    pub context: &'static str,
+    /// The underlying error.
+    pub source: LtiError,
+}
+
+/// Projections of an input-weighted balanced truncation (Enns 1984) of `q` with input weight `v`:
+/// `(Tl, Tr, sigma)` with the weighted Hankel singular values `sigma`, descending. Falls back to
+/// the unweighted Gramian when the weight is unstable.
+///
+/// `cascade` is the series connection `Q V` (weight first, so its first
+/// `cascade.n_states() - q.n_states()` states are those of `v`, the rest those of `q`).
+pub fn weighted_balancing(
+    q: &StateSpace<Discrete>,
+    cascade: &StateSpace<Discrete>,
+) -> Result<(Mat, Mat, Vec<f64>), WeightedError> {
+    let nq = q.n_states();
+    let nv = cascade.n_states() - nq;
+    let pc = match stein_doubling(cascade.a(), &(cascade.b() * cascade.b().transpose())) {
+        Some(p) => p.view((nv, nv), (nq, nq)).into_owned(),
+        None => {
+            stein_doubling(q.a(), &(q.b() * q.b().transpose())).ok_or_else(|| WeightedError {
+                context: "controllability Gramian of the filter",
+                source: LtiError::NotConverged {
+                    what: "Smith doubling",
+                    iterations: 64,
+                },
+            })?
+        }
+    };
+    let wo = stein_doubling(&q.a().transpose(), &(q.c().transpose() * q.c())).ok_or_else(|| {
+        WeightedError {
+            context: "observability Gramian of the filter",
+            source: LtiError::NotConverged {
+                what: "Smith doubling",
+                iterations: 64,
+            },
+        }
+    })?;
+    let lc = psd_factor(&pc);
+    let lo = psd_factor(&wo);
+    let (u, s, vv) = jacobi_svd(&(lo.transpose() * &lc));
+    let tl = u.transpose() * lo.transpose();
+    let tr = &lc * vv;
+    Ok((tl, tr, s))
+}
+
+/// Solution of the Stein equation `P = A P A^T + Q` by Smith's doubling
+/// (`P <- P + A_k P A_k^T`, `A_k <- A_k^2`; R. A. Smith, SIAM J. Appl. Math. 16(1):198-201, 1968),
+/// which needs no Schur form (nalgebra's QR iteration does not always converge on the stiff
+/// plant-filter cascades here). `None` unless `||A_k||_F` falls below 1e-18 within 64 doublings
+/// (i.e. unless A is Schur stable with a radius not too close to one).
+pub fn stein_doubling(a: &Mat, q: &Mat) -> Option<Mat> {
+    let mut p = (q + q.transpose()) * 0.5;
+    let mut ak = a.clone();
+    for _ in 0..64 {
+        let apa = &ak * &p * ak.transpose();
+        p += &apa;
+        ak = &ak * &ak;
+        let na = ak.norm();
+        if !na.is_finite() || na > 1e150 {
+            return None;
+        }
+        if na < 1e-18 {
+            return Some((&p + p.transpose()) * 0.5);
+        }
+    }
+    None
+}
+
+/// The truncation of `q` to `r` states from the projections of [`weighted_balancing`].
+pub fn truncate(
+    q: &StateSpace<Discrete>,
+    tl: &Mat,
+    tr: &Mat,
+    s: &[f64],
+    r: usize,
+) -> Result<StateSpace<Discrete>, WeightedError> {
+    let sc: Vec<f64> = s[..r]
+        .iter()
+        .map(|x| 1.0 / x.max(f64::MIN_POSITIVE).sqrt())
+        .collect();
+    let dl = Mat::from_fn(r, r, |a, b| if a == b { sc[a] } else { 0.0 });
+    let tl = &dl * tl.rows(0, r);
+    let tr = tr.columns(0, r) * &dl;
+    q.with_matrices(&tl * q.a() * &tr, &tl * q.b(), q.c() * &tr, q.d().clone())
+        .map_err(|source| WeightedError {
+            context: "reduced filter",
+            source,
+        })?
+        .with_state_names(&(1..=r).map(|i| format!("q{i}")).collect::<Vec<_>>())
+        .map_err(|source| WeightedError {
+            context: "reduced filter states",
+            source,
+        })
+}
