@@ -7,12 +7,10 @@
 
 pub mod bundle;
 pub mod cli;
-mod cli_gla;
-mod cli_model;
-mod cli_synth;
 pub mod detect;
 pub mod detect_report;
 pub mod engine;
+pub mod error;
 pub mod format;
 pub mod gust;
 pub mod io;

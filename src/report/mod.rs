@@ -218,6 +218,7 @@ pub struct History {
 
 mod csv;
 mod envelope;
+pub mod gla;
 mod merge;
 pub mod plot;
 mod summary;

@@ -1,84 +1,16 @@
-//! Command-line interface: clap arguments → a validated plan → run → exit code.
-//!
-//! Everything that can be checked is checked before any simulation runs or any file is written, so a
-//! bad argument, file or bundle exits with code 2, one line on stderr, and no result files.
+//! The main job: `sweep [--hgust ..] [--cases ..] ...` — arguments, plan, runs, result files.
 
+use super::common::{check_writable, load_bundle, worker_threads, CliError};
 use crate::bundle::Bundle;
 use crate::engine::batch::{mode, status, NO_CASE};
 use crate::engine::{build_batch, BackendChoice, CpuBackend, Precision, RunSpec, SimSettings};
 use crate::report::{self, RunInfo, ScenarioRow};
 use crate::scenario::{self, ControllerMode, SweepOverrides, SweepSpec};
-use clap::{Args, Parser, Subcommand};
-use std::ffi::OsString;
+use clap::Args;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// A failure of the command, with the exit code it maps to.
-#[derive(Debug)]
-pub enum CliError {
-    /// Bad arguments, files or models: exit code 2.
-    BadInput(String),
-    /// Something failed while running: exit code 1.
-    Runtime(String),
-}
-
-impl CliError {
-    fn bad(e: impl std::fmt::Display) -> Self {
-        CliError::BadInput(e.to_string())
-    }
-    fn runtime(e: impl std::fmt::Display) -> Self {
-        CliError::Runtime(e.to_string())
-    }
-}
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "sweep",
-    version,
-    about = "Sweeps MMAC gust load alleviation scenarios of a flexible aircraft and writes WRBM reduction envelopes",
-    long_about = "Sweeps multiple-model adaptive gust load alleviation (MMAC GLA) scenarios of a highly flexible \
-aircraft: 1-cosine gusts of every half-length and amplitude, constant and varying wing-tip masses, \
-open-loop and each controller mode; writes scenarios.csv, envelope.csv, run.json and envelope.svg.\n\n\
-Example: sweep --hgust 4..20 --cases all",
-    args_conflicts_with_subcommands = true
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
-    #[command(flatten)]
-    sweep: SweepArgs,
-}
-
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Builds the reference plant (or a description file's) and reports poles, WRBM responses, flutter.
-    Model(crate::cli_model::ModelArgs),
-    /// Joins shard result directories and recomputes the envelopes.
-    Merge(MergeArgs),
-    /// Synthesises the reference bundle (plant family, GLA controllers, model detection filters).
-    Synth(crate::cli_synth::SynthArgs),
-    /// Model detection analysis: Fig. 9 gap matrix (--gap), Fig. 10 histories and the detection study.
-    Detect(crate::cli_synth::DetectArgs),
-    /// Structured (fixed-order) H-infinity synthesis of a generalised plant given as JSON.
-    Hinf(crate::cli_gla::HinfArgs),
-    /// The bundle's GLA controllers on the full-order plants: Fig. 12 data, objectives, robustness.
-    Gla(crate::cli_gla::GlaArgs),
-}
-
-#[derive(Args, Debug)]
-struct MergeArgs {
-    /// Shard result directories (each with scenarios.csv and run.json).
-    #[arg(required = true)]
-    dirs: Vec<PathBuf>,
-    /// Output directory.
-    #[arg(long, default_value = "results")]
-    out: PathBuf,
-    /// No summary table.
-    #[arg(long)]
-    quiet: bool,
-}
 
 /// Arguments of the main sweep (DESIGN.md §4.1).
 #[derive(Args, Debug, Clone)]
@@ -147,59 +79,6 @@ pub struct SweepArgs {
     pub quiet: bool,
 }
 
-/// Runs the command line; returns the process exit code.
-pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
-    let cli = match Cli::try_parse_from(args) {
-        Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
-            let _ = e.print();
-            return code;
-        }
-    };
-    let result = match cli.command {
-        Some(Command::Model(a)) => crate::cli_model::run(&a),
-        Some(Command::Merge(a)) => run_merge(&a),
-        Some(Command::Synth(a)) => crate::cli_synth::run_synth(&a),
-        Some(Command::Detect(a)) => crate::cli_synth::run_detect(&a),
-        Some(Command::Hinf(a)) => crate::cli_gla::run_hinf(&a),
-        Some(Command::Gla(a)) => crate::cli_gla::run_gla(&a),
-        None => run_sweep(&cli.sweep),
-    };
-    match result {
-        Ok(()) => 0,
-        Err(CliError::BadInput(m)) => {
-            eprintln!("error: {m}");
-            2
-        }
-        Err(CliError::Runtime(m)) => {
-            eprintln!("error: {m}");
-            1
-        }
-    }
-}
-
-/// The reference bundle embedded in the binary (built from the embedded aircraft description).
-pub fn default_bundle() -> Result<Bundle, CliError> {
-    crate::synth::reference_bundle().map_err(CliError::runtime)
-}
-
-/// The bundle of a sweep and the SHA-256 of its JSON text as read (the file given, or the embedded
-/// `bundles/reference.json`), so `run.json` names exactly the bytes that were used.
-fn load_bundle(path: &Option<PathBuf>) -> Result<(Bundle, String), CliError> {
-    let text = match path {
-        Some(p) => std::fs::read_to_string(p)
-            .map_err(|e| CliError::bad(format!("cannot read bundle {}: {e}", p.display())))?,
-        None => crate::synth::REFERENCE_BUNDLE_JSON.to_string(),
-    };
-    let b = match path {
-        Some(p) => Bundle::from_json_str(&text)
-            .map_err(|e| CliError::bad(format!("bundle {}: {e}", p.display())))?,
-        None => default_bundle()?,
-    };
-    Ok((b, Bundle::sha256_hex(&text)))
-}
-
 /// Everything a sweep needs, validated.
 struct Plan {
     bundle: Bundle,
@@ -226,89 +105,6 @@ fn mode_code(m: &ControllerMode) -> (u32, usize) {
         // (see `run_sweep`): the engines need no mode of their own for it.
         ControllerMode::Robust => (mode::MATCHED, 0),
     }
-}
-
-/// Checks that `dir` can be created or written without creating anything: an existing directory
-/// must accept a file; otherwise its nearest existing ancestor must be a writable directory.
-fn check_writable(dir: &std::path::Path) -> Result<(), CliError> {
-    let mut p = dir.to_path_buf();
-    loop {
-        if p.exists() {
-            if !p.is_dir() {
-                return Err(CliError::bad(format!(
-                    "output directory {}: {} is not a directory",
-                    dir.display(),
-                    p.display()
-                )));
-            }
-            let probe = p.join(format!(".gustsweep-write-test-{}", std::process::id()));
-            return match std::fs::File::create(&probe) {
-                Ok(_) => {
-                    let _ = std::fs::remove_file(&probe);
-                    Ok(())
-                }
-                Err(e) => Err(CliError::bad(format!(
-                    "output directory {} is not writable: {e}",
-                    dir.display()
-                ))),
-            };
-        }
-        match p.parent() {
-            Some(q) if !q.as_os_str().is_empty() => p = q.to_path_buf(),
-            _ => p = PathBuf::from("."),
-        }
-    }
-}
-
-/// Checks that directory `dir` exists or can be created (its nearest existing ancestor is writable).
-pub(crate) fn check_dir_creatable(dir: &std::path::Path) -> Result<(), CliError> {
-    check_writable(dir)
-}
-
-/// Worker threads from `--threads`: the cores available when not given, an error for 0, and a
-/// request above the cores capped to them with a note on stderr (unless `quiet`). Threads beyond
-/// the cores cannot speed up compute-bound stepping (results do not depend on the count), and
-/// `--threads 100000` made the pool spawn for over a minute with no output (issue 11).
-pub fn worker_threads(requested: Option<usize>, quiet: bool) -> Result<usize, CliError> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match requested {
-        None => Ok(cores),
-        Some(0) => Err(CliError::bad("--threads must be at least 1")),
-        Some(n) if n > cores => {
-            if !quiet {
-                eprintln!("note: --threads {n} capped to {cores}, the cores available");
-            }
-            Ok(cores)
-        }
-        Some(n) => Ok(n),
-    }
-}
-
-/// Checks that a file can be written at `path` (its directory exists and accepts files).
-pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError> {
-    if path.is_dir() {
-        return Err(CliError::bad(format!(
-            "{} is a directory, not a file",
-            path.display()
-        )));
-    }
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !dir.is_dir() {
-        return Err(CliError::bad(format!(
-            "cannot write {}: directory {} does not exist",
-            path.display(),
-            dir.display()
-        )));
-    }
-    check_writable(&dir)
-}
-
-/// Writes `bytes` to a temporary name beside `path`, then renames it into place (`crate::io`).
-pub(crate) fn write_file_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), CliError> {
-    crate::io::write_atomic(path, bytes).map_err(|e| CliError::runtime(e.to_string()))
 }
 
 fn opt<T>(r: Option<Result<T, scenario::ScenarioError>>) -> Result<Option<T>, CliError> {
@@ -510,7 +306,8 @@ fn progress_thread(
     })
 }
 
-fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
+/// Runs the main job.
+pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let p = plan(a)?;
     // Robust-controller runs go into a second batch on a copy of the bundle whose every case holds
     // the robust controller; the rest into the main batch. Outputs are put back in run order.
@@ -700,22 +497,6 @@ fn run_sweep(a: &SweepArgs) -> Result<(), CliError> {
                 .map(|w| w.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", ")
-        );
-    }
-    Ok(())
-}
-
-fn run_merge(a: &MergeArgs) -> Result<(), CliError> {
-    check_writable(&a.out)?;
-    let (rows, info) = report::merge(&a.dirs).map_err(CliError::bad)?;
-    let written = report::write_results(&a.out, &rows, &info, &[]).map_err(CliError::runtime)?;
-    if !a.quiet {
-        let env = report::envelopes(&rows);
-        eprintln!("{}", report::summary_table(&rows, &env));
-        eprintln!(
-            "merged {} shard directories; wrote {}",
-            a.dirs.len(),
-            written.len()
         );
     }
     Ok(())

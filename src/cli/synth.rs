@@ -1,8 +1,8 @@
 //! `sweep synth` (the reference bundle: plants, controllers, MDFs) and `sweep detect` (the model
 //! detection analysis: Fig. 9 gap matrix, Fig. 10 histories, the study beyond the paper).
 
+use super::common::CliError;
 use crate::bundle::Bundle;
-use crate::cli::CliError;
 use crate::detect::{self, DetectOptions, StudyOptions};
 use crate::detect_report;
 use clap::Args;
@@ -57,7 +57,7 @@ pub struct DetectArgs {
 
 /// Runs `sweep synth`.
 pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
-    crate::cli::check_file_writable(&a.out)?;
+    super::common::check_file_writable(&a.out)?;
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let t0 = std::time::Instant::now();
     let quiet = a.quiet;
@@ -141,8 +141,8 @@ pub fn run_detect(a: &DetectArgs) -> Result<(), CliError> {
     opts.threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     opts.history_every = 5;
     let out = &a.out;
-    crate::cli::check_file_writable(&out.join("detect_probe"))
-        .or_else(|_| crate::cli::check_dir_creatable(out))?;
+    super::common::check_file_writable(&out.join("detect_probe"))
+        .or_else(|_| super::common::check_dir_creatable(out))?;
     std::fs::create_dir_all(out)
         .map_err(|e| CliError::BadInput(format!("cannot create {}: {e}", out.display())))?;
     let labels = bundle.case_labels();

@@ -2,8 +2,8 @@
 //! its size, signals, poles and gust-load figures; exports plants as bundle JSON; writes Bode tables;
 //! tracks poles against airspeed for flutter.
 
+use super::common::CliError;
 use crate::bundle::{Bundle, DesignCase, EvaluatorParams, GridPlant, Provenance, SwitchingParams};
-use crate::cli::CliError;
 use crate::model::{self, Aircraft, FlutterOptions, ModelSummary};
 use crate::scenario::mass_label;
 use clap::Args;
@@ -74,7 +74,7 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
         )));
     }
     for p in [&a.export, &a.bode].into_iter().flatten() {
-        crate::cli::check_file_writable(p)?;
+        super::common::check_file_writable(p)?;
     }
     let plant = model::build_plant(&ac, tip_mass).map_err(|e| CliError::BadInput(e.to_string()))?;
     let summary = model::plant_summary(&plant).map_err(|e| CliError::Runtime(e.to_string()))?;
@@ -88,7 +88,7 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
         let w = model::log_grid(0.1, 1000.0, 400);
         let t =
             model::bode_table(&plant.system, &w).map_err(|e| CliError::Runtime(e.to_string()))?;
-        crate::cli::write_file_atomic(path, t.to_csv().as_bytes())?;
+        super::common::write_file_atomic(path, t.to_csv().as_bytes())?;
     }
     if let Some(path) = &a.export {
         let bundle = if a.family {

@@ -1,229 +1,13 @@
-//! `sweep hinf` (structured H-infinity synthesis of a user's generalised plant) and `sweep gla` (the
-//! GLA controllers of a bundle on the full-order plants: Fig. 12 Bode data, objectives, robustness
-//! over the mass grid).
+//! The GLA report of `sweep gla` (paper Fig. 12 and §IV): the bundle's controllers on the
+//! full-order plants — Bode data open and closed loop, design objectives against the full-order
+//! bounds, acceptance figures and controller poles, robustness over the mass grid — as CSV and SVG
+//! text.
 
-use crate::bundle::{Bundle, System};
-use crate::cli::CliError;
-use crate::lti::{Continuous, Mat, StateSpace};
+use super::plot::PALETTE;
+use crate::bundle::Bundle;
+use crate::lti::{Continuous, StateSpace};
 use crate::synth::gla;
-use crate::synth::hinfstruct::{self, Channel, GenPlant};
-use clap::Args;
-use serde::Deserialize;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::time::Duration;
-
-/// Arguments of `sweep hinf`.
-#[derive(Args, Debug)]
-pub struct HinfArgs {
-    /// Generalised plant JSON: `a, b1, b2, c1, c2, d11, d12, d21` (and optionally `d22`, which must
-    /// be zero), continuous time, row-major nested arrays.
-    #[arg(long)]
-    pub plant: PathBuf,
-    /// Controller order (states).
-    #[arg(long, default_value_t = 0)]
-    pub order: usize,
-    /// Seeded random starts.
-    #[arg(long, default_value_t = 4)]
-    pub starts: usize,
-    /// Seed of the random starts.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
-    /// BFGS iterations per start.
-    #[arg(long, default_value_t = 1000)]
-    pub max_iterations: usize,
-    /// Wall-clock limit [s].
-    #[arg(long, default_value_t = 600.0)]
-    pub time_limit: f64,
-    /// Fix D_K = 0 (strictly proper controller).
-    #[arg(long)]
-    pub no_feedthrough: bool,
-    /// Threads for the starts (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PlantIn {
-    a: Vec<Vec<f64>>,
-    b1: Vec<Vec<f64>>,
-    b2: Vec<Vec<f64>>,
-    c1: Vec<Vec<f64>>,
-    c2: Vec<Vec<f64>>,
-    d11: Vec<Vec<f64>>,
-    d12: Vec<Vec<f64>>,
-    d21: Vec<Vec<f64>>,
-    #[serde(default)]
-    d22: Option<Vec<Vec<f64>>>,
-}
-
-fn matrix(name: &str, rows: &[Vec<f64>], cols_if_empty: usize) -> Result<Mat, CliError> {
-    if rows.is_empty() {
-        return Ok(Mat::zeros(0, cols_if_empty));
-    }
-    let nc = rows[0].len();
-    if let Some(i) = rows.iter().position(|r| r.len() != nc) {
-        return Err(CliError::BadInput(format!(
-            "plant matrix {name}: row {i} has {} entries, row 0 has {nc}",
-            rows[i].len()
-        )));
-    }
-    Ok(Mat::from_fn(rows.len(), nc, |i, j| rows[i][j]))
-}
-
-/// Reads a generalised plant JSON file; errors name the file and the matrix.
-pub fn read_plant(path: &Path) -> Result<GenPlant, CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", path.display())))?;
-    let p: PlantIn = serde_json::from_str(&text)
-        .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
-    let nx = p.a.len();
-    let m = |n: &str, r: &[Vec<f64>], c: usize| matrix(n, r, c);
-    let a = m("a", &p.a, nx)?;
-    let b1 = m("b1", &p.b1, 0)?;
-    let b2 = m("b2", &p.b2, 0)?;
-    let c1 = m("c1", &p.c1, nx)?;
-    let c2 = m("c2", &p.c2, nx)?;
-    let d11 = m("d11", &p.d11, b1.ncols())?;
-    let d12 = m("d12", &p.d12, b2.ncols())?;
-    let d21 = m("d21", &p.d21, b1.ncols())?;
-    let d22 = p
-        .d22
-        .as_deref()
-        .map(|r| m("d22", r, b2.ncols()))
-        .transpose()?;
-    GenPlant::new(a, b1, b2, c1, c2, d11, d12, d21, d22.as_ref())
-        .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))
-}
-
-fn rows_json(m: &Mat) -> serde_json::Value {
-    serde_json::Value::Array(
-        (0..m.nrows())
-            .map(|i| {
-                serde_json::Value::Array(
-                    (0..m.ncols())
-                        .map(|j| serde_json::json!(m[(i, j)]))
-                        .collect(),
-                )
-            })
-            .collect(),
-    )
-}
-
-/// Runs `sweep hinf`: prints one JSON object.
-pub fn run_hinf(a: &HinfArgs) -> Result<(), CliError> {
-    let plant = read_plant(&a.plant)?;
-    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
-        return Err(CliError::BadInput(format!(
-            "--time-limit must be positive, got {}",
-            a.time_limit
-        )));
-    }
-    let threads = crate::cli::worker_threads(a.threads, false)?;
-    let opts = hinfstruct::Options {
-        order: a.order,
-        feedthrough: !a.no_feedthrough,
-        stable_controller: false,
-        random_starts: a.starts,
-        seed: a.seed,
-        max_iterations: a.max_iterations,
-        time_limit: Duration::from_secs_f64(a.time_limit),
-        threads,
-        ..hinfstruct::Options::default()
-    };
-    let ch = [Channel {
-        name: "w -> z".into(),
-        plant,
-        scale: 1.0,
-    }];
-    let s =
-        hinfstruct::synthesize(&ch, &[], &opts).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let out = serde_json::json!({
-        "gamma": s.f,
-        "peak_omega_rad_s": s.peak_omega_rad_s[0],
-        "order": a.order,
-        "controller": {
-            "a": rows_json(&s.controller.a),
-            "b": rows_json(&s.controller.b),
-            "c": rows_json(&s.controller.c),
-            "d": rows_json(&s.controller.d),
-        },
-        "starts": s.starts.len(),
-        "start_gammas": s.starts.iter().map(|r| if r.f.is_finite() { serde_json::json!(r.f) } else { serde_json::Value::Null }).collect::<Vec<_>>(),
-        "iterations": s.starts.iter().map(|r| r.iterations).sum::<usize>(),
-        "time_s": s.elapsed.as_secs_f64(),
-    });
-    println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
-    Ok(())
-}
-
-/// Arguments of `sweep gla`.
-#[derive(Args, Debug)]
-pub struct GlaArgs {
-    /// Bundle JSON with controllers (default: the embedded reference bundle).
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// Output directory.
-    #[arg(long, default_value = "results")]
-    pub out: PathBuf,
-    /// No summary.
-    #[arg(long)]
-    pub quiet: bool,
-}
-
-fn continuous(s: &System, what: &str) -> Result<StateSpace<Continuous>, CliError> {
-    match s {
-        System::Continuous(k) => Ok(k.clone()),
-        System::Discrete(_) => Err(CliError::BadInput(format!(
-            "{what} is discrete; `sweep gla` analyses continuous controllers"
-        ))),
-    }
-}
-
-/// Runs `sweep gla`: writes gla_bode.csv + .svg, gla_objectives.csv, gla_robustness.csv.
-pub fn run_gla(a: &GlaArgs) -> Result<(), CliError> {
-    let bundle = match &a.model {
-        Some(p) => Bundle::load(p).map_err(|e| CliError::BadInput(e.to_string()))?,
-        None => crate::synth::reference_bundle().map_err(|e| CliError::Runtime(e.to_string()))?,
-    };
-    if !bundle.has_controllers() {
-        return Err(CliError::BadInput("the bundle has no GLA controllers: run `sweep synth` or give a bundle with controllers".into()));
-    }
-    let mut ctrls: Vec<(String, StateSpace<Continuous>)> = Vec::new();
-    for c in &bundle.cases {
-        let k = c.controller.as_ref().expect("checked");
-        ctrls.push((
-            c.label.clone(),
-            continuous(k, &format!("controller of case {}", c.label))?,
-        ));
-    }
-    if let Some(k) = &bundle.robust_controller {
-        ctrls.push(("robust".into(), continuous(k, "robust_controller")?));
-    }
-    crate::cli::check_file_writable(&a.out.join("gla_probe"))
-        .or_else(|_| crate::cli::check_dir_creatable(&a.out))?;
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| CliError::BadInput(format!("cannot create {}: {e}", a.out.display())))?;
-    let report = gla_report(&bundle, &ctrls).map_err(|e| CliError::Runtime(e.to_string()))?;
-    // Every file to a temporary name first, all renamed at the end (no partial result set).
-    let files = [
-        ("gla_bode.csv", report.bode_csv.as_bytes()),
-        ("gla_bode.svg", report.bode_svg.as_bytes()),
-        ("gla_objectives.csv", report.objectives_csv.as_bytes()),
-        ("gla_robustness.csv", report.robustness_csv.as_bytes()),
-    ];
-    let written: Vec<String> = crate::io::write_set_atomic(&a.out, &files)
-        .map_err(|e| CliError::Runtime(e.to_string()))?
-        .iter()
-        .map(|p| p.display().to_string())
-        .collect();
-    if !a.quiet {
-        eprint!("{}", report.summary);
-        eprintln!("wrote {}", written.join(", "));
-    }
-    Ok(())
-}
 
 /// The text of the GLA report files.
 pub struct GlaReport {
@@ -296,52 +80,9 @@ pub fn gla_report(
     ctrls: &[(String, StateSpace<Continuous>)],
 ) -> Result<GlaReport, crate::lti::LtiError> {
     let grid = crate::model::log_grid(0.1, 300.0, 400);
-    let gust = crate::model::GUST_INPUT;
-    let nc = bundle.cases.len();
     // Bode: per case, open loop and its own controller (the robust one on the middle case too).
-    let mut bode = String::from("omega_rad_s");
-    let mut series: Vec<(String, Vec<f64>)> = Vec::new();
-    for (i, c) in bundle.cases.iter().enumerate() {
-        let iw = c.plant.output_index("wrbm")?;
-        let ig = c.plant.input_index(gust)?;
-        let ol: Vec<f64> = c
-            .plant
-            .freqresp_single(ig, iw, &grid)
-            .iter()
-            .map(|h| h.norm())
-            .collect();
-        series.push((format!("ol_{}", c.label), ol));
-        let cl = gla::closed_loop_full(&c.plant, &ctrls[i].1)?;
-        let jw = cl.output_index("wrbm")?;
-        series.push((
-            format!("cl_{}", c.label),
-            cl.freqresp_single(0, jw, &grid)
-                .iter()
-                .map(|h| h.norm())
-                .collect(),
-        ));
-        if let Some((_, kr)) = ctrls.get(nc) {
-            let clr = gla::closed_loop_full(&c.plant, kr)?;
-            series.push((
-                format!("robust_{}", c.label),
-                clr.freqresp_single(0, jw, &grid)
-                    .iter()
-                    .map(|h| h.norm())
-                    .collect(),
-            ));
-        }
-    }
-    for (n, _) in &series {
-        let _ = write!(bode, ",{n}_nm_per_mps");
-    }
-    bode.push('\n');
-    for (k, w) in grid.iter().enumerate() {
-        let _ = write!(bode, "{w}");
-        for (_, v) in &series {
-            let _ = write!(bode, ",{}", v[k]);
-        }
-        bode.push('\n');
-    }
+    let series = bode_series(bundle, ctrls, &grid)?;
+    let bode = bode_csv(&grid, &series);
     let svg = loglog_svg(
         "|d_gust -> WRBM| [N m per m/s], open and closed loop (paper Fig. 12)",
         &grid,
@@ -383,6 +124,89 @@ pub fn gla_report(
             .as_f64()
     };
     // Objectives and acceptance per controller on its own case (robust on every case).
+    let obj = objectives_csv(bundle, ctrls, &bound_of, &f_of, &mut summary)?;
+    // Robustness: every controller on every grid plant within the design range.
+    let rob = robustness_csv(bundle, ctrls)?;
+    Ok(GlaReport {
+        bode_csv: bode,
+        bode_svg: svg,
+        objectives_csv: obj,
+        robustness_csv: rob,
+        summary,
+    })
+}
+
+/// |d_gust -> WRBM| on `grid` per case: open loop, closed loop with its own controller, and with
+/// the robust controller when there is one (`ctrls[nc]`).
+fn bode_series(
+    bundle: &Bundle,
+    ctrls: &[(String, StateSpace<Continuous>)],
+    grid: &[f64],
+) -> Result<Vec<(String, Vec<f64>)>, crate::lti::LtiError> {
+    let grid = grid.to_vec();
+    let gust = crate::model::GUST_INPUT;
+    let nc = bundle.cases.len();
+    let mut series: Vec<(String, Vec<f64>)> = Vec::new();
+    for (i, c) in bundle.cases.iter().enumerate() {
+        let iw = c.plant.output_index("wrbm")?;
+        let ig = c.plant.input_index(gust)?;
+        let ol: Vec<f64> = c
+            .plant
+            .freqresp_single(ig, iw, &grid)
+            .iter()
+            .map(|h| h.norm())
+            .collect();
+        series.push((format!("ol_{}", c.label), ol));
+        let cl = gla::closed_loop_full(&c.plant, &ctrls[i].1)?;
+        let jw = cl.output_index("wrbm")?;
+        series.push((
+            format!("cl_{}", c.label),
+            cl.freqresp_single(0, jw, &grid)
+                .iter()
+                .map(|h| h.norm())
+                .collect(),
+        ));
+        if let Some((_, kr)) = ctrls.get(nc) {
+            let clr = gla::closed_loop_full(&c.plant, kr)?;
+            series.push((
+                format!("robust_{}", c.label),
+                clr.freqresp_single(0, jw, &grid)
+                    .iter()
+                    .map(|h| h.norm())
+                    .collect(),
+            ));
+        }
+    }
+    Ok(series)
+}
+
+/// `gla_bode.csv`: one row per frequency, one column per series.
+fn bode_csv(grid: &[f64], series: &[(String, Vec<f64>)]) -> String {
+    let mut bode = String::from("omega_rad_s");
+    for (n, _) in series {
+        let _ = write!(bode, ",{n}_nm_per_mps");
+    }
+    bode.push('\n');
+    for (k, w) in grid.iter().enumerate() {
+        let _ = write!(bode, "{w}");
+        for (_, v) in series {
+            let _ = write!(bode, ",{}", v[k]);
+        }
+        bode.push('\n');
+    }
+    bode
+}
+
+/// `gla_objectives.csv`: objectives and acceptance figures per controller on its own case (the
+/// robust controller on every case); one summary line per row is appended to `summary`.
+fn objectives_csv(
+    bundle: &Bundle,
+    ctrls: &[(String, StateSpace<Continuous>)],
+    bound_of: &dyn Fn(&str) -> Option<f64>,
+    f_of: &dyn Fn(&str) -> Option<f64>,
+    summary: &mut String,
+) -> Result<String, crate::lti::LtiError> {
+    let nc = bundle.cases.len();
     let mut obj = String::from(
         "controller,case,design_objectives,design_f,gamma_full,gamma_fixed_over_full,stable,spectral_abscissa_per_s,frf_peak_ol_nm_per_mps,frf_peak_cl_nm_per_mps,frf_peak_cl_rad_s,\
 lowfreq_change_wrbm,lowfreq_change_theta,lowfreq_change_q,k_rolloff_300_over_peak,min_damping_1_20_rad_s,min_damping_wn_rad_s,\
@@ -445,7 +269,14 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
             c.label, an.stable, an.frf_peak_ol, an.frf_peak_cl, lf("wrbm"), lf("theta"), lf("q"), an.rolloff_ratio_300, an.min_damping_below_20
         );
     }
-    // Robustness: every controller on every grid plant within the design range.
+    Ok(obj)
+}
+
+/// `gla_robustness.csv`: every controller on every grid plant within the design mass range.
+fn robustness_csv(
+    bundle: &Bundle,
+    ctrls: &[(String, StateSpace<Continuous>)],
+) -> Result<String, crate::lti::LtiError> {
     let (lo, hi) = bundle
         .cases
         .iter()
@@ -472,13 +303,7 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
             );
         }
     }
-    Ok(GlaReport {
-        bode_csv: bode,
-        bode_svg: svg,
-        objectives_csv: obj,
-        robustness_csv: rob,
-        summary,
-    })
+    Ok(rob)
 }
 
 /// A log-log line plot of several series over `x`.
@@ -506,7 +331,7 @@ fn loglog_svg(title: &str, x: &[f64], series: &[(String, Vec<f64>)]) -> String {
     );
     let px = |v: f64| ml + (lx(v) - x0) / (x1 - x0) * (w - ml - mr);
     let py = |v: f64| mt + (y1 - lx(v).clamp(y0, y1)) / (y1 - y0) * (h - mt - mb);
-    let colours = crate::report::plot::PALETTE;
+    let colours = PALETTE;
     let mut s = format!(
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{ml}" y="22" font-size="14">{title}</text>"#
     );

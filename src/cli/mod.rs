@@ -1,0 +1,82 @@
+//! Command-line interface: clap arguments → a validated plan → run → exit code. One file per
+//! subcommand (`sweep` is the main job), `common` for what they share; the domain work lives in the
+//! library modules they call.
+//!
+//! Everything that can be checked is checked before any simulation runs or any file is written, so a
+//! bad argument, file or bundle exits with code 2, one line on stderr, and no result files.
+
+mod common;
+mod gla;
+mod merge;
+mod model;
+mod sweep;
+mod synth;
+
+pub use common::{default_bundle, worker_threads, CliError};
+pub use model::summary_text;
+pub use sweep::SweepArgs;
+
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "sweep",
+    version,
+    about = "Sweeps MMAC gust load alleviation scenarios of a flexible aircraft and writes WRBM reduction envelopes",
+    long_about = "Sweeps multiple-model adaptive gust load alleviation (MMAC GLA) scenarios of a highly flexible \
+aircraft: 1-cosine gusts of every half-length and amplitude, constant and varying wing-tip masses, \
+open-loop and each controller mode; writes scenarios.csv, envelope.csv, run.json and envelope.svg.\n\n\
+Example: sweep --hgust 4..20 --cases all",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    sweep: sweep::SweepArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Builds the reference plant (or a description file's) and reports poles, WRBM responses, flutter.
+    Model(model::ModelArgs),
+    /// Joins shard result directories and recomputes the envelopes.
+    Merge(merge::MergeArgs),
+    /// Synthesises the reference bundle (plant family, GLA controllers, model detection filters).
+    Synth(synth::SynthArgs),
+    /// Model detection analysis: Fig. 9 gap matrix (--gap), Fig. 10 histories and the detection study.
+    Detect(synth::DetectArgs),
+    /// Structured (fixed-order) H-infinity synthesis of a generalised plant given as JSON.
+    Hinf(gla::HinfArgs),
+    /// The bundle's GLA controllers on the full-order plants: Fig. 12 data, objectives, robustness.
+    Gla(gla::GlaArgs),
+}
+
+/// Runs the command line; returns the process exit code.
+pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return code;
+        }
+    };
+    let result = match cli.command {
+        Some(Command::Model(a)) => model::run(&a),
+        Some(Command::Merge(a)) => merge::run(&a),
+        Some(Command::Synth(a)) => synth::run_synth(&a),
+        Some(Command::Detect(a)) => synth::run_detect(&a),
+        Some(Command::Hinf(a)) => gla::run_hinf(&a),
+        Some(Command::Gla(a)) => gla::run_gla(&a),
+        None => sweep::run(&cli.sweep),
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
+}
