@@ -20,5 +20,6 @@ pub mod report;
 pub mod rng;
 pub mod scenario;
 pub mod signals;
+pub mod sweep;
 pub mod synth;
 pub mod trajectory;

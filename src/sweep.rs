@@ -1,0 +1,402 @@
+//! The main job as the library sees it (DESIGN.md §3–§4): a validated sweep specification and a
+//! bundle become a [`Plan`] — scenarios → runs, each run knowing its scenario and the open-loop run
+//! of the same scenario that its reduction is measured against — the plan's batches run on a
+//! backend (runs under the robust controller in a batch of their own), and the outputs become the
+//! rows, histories and run information that `report` writes. The CLI only parses arguments and
+//! prints.
+
+use crate::bundle::Bundle;
+use crate::engine::batch::{mode, status, NO_CASE};
+use crate::engine::Precision;
+use crate::engine::{
+    build_batch, run_backend, Backend, Batch, CpuBackend, EngineError, RunHistory, RunOutput,
+    RunSpec, SimSettings, UsedBackend,
+};
+use crate::error::Error;
+use crate::report::{History, RunInfo, ScenarioRow};
+use crate::scenario::{self, ControllerMode, Scenario, Shard, SweepSpec};
+use std::sync::atomic::AtomicUsize;
+
+/// One run of a plan.
+#[derive(Clone, Debug)]
+pub struct PlannedRun {
+    /// Index of its scenario in [`Plan::scenarios`].
+    pub scenario: usize,
+    /// Its controller mode.
+    pub mode: ControllerMode,
+    /// Index in [`Plan::runs`] of the open-loop run of the same scenario (the reference of the
+    /// reduction; the run itself when it is open loop).
+    pub open_loop: usize,
+    /// What the engine steps.
+    pub spec: RunSpec,
+}
+
+/// Everything a sweep needs, validated: every scenario runs open loop and under every mode.
+pub struct Plan {
+    /// The bundle.
+    pub bundle: Bundle,
+    /// SHA-256 of the bundle's JSON text as read.
+    pub bundle_sha: String,
+    /// The sweep specification.
+    pub spec: SweepSpec,
+    /// The scenarios of this run (this shard).
+    pub scenarios: Vec<Scenario>,
+    /// Controller modes, open loop first.
+    pub modes: Vec<ControllerMode>,
+    /// The runs, scenario-major in mode order.
+    pub runs: Vec<PlannedRun>,
+    /// Simulation settings.
+    pub sim: SimSettings,
+    /// The shard, when this is one.
+    pub shard: Option<Shard>,
+    /// Scenario ids whose time histories are recorded.
+    pub histories: Vec<usize>,
+}
+
+/// The engine's mode code and fixed case of a controller mode.
+fn mode_code(m: &ControllerMode) -> (u32, usize) {
+    match m {
+        ControllerMode::OpenLoop => (mode::OPEN_LOOP, 0),
+        ControllerMode::Matched => (mode::MATCHED, 0),
+        ControllerMode::Mmac => (mode::MMAC, 0),
+        ControllerMode::Fixed(c) => (mode::FIXED, *c),
+        // Run as `matched` on a copy of the bundle whose every case holds the robust controller
+        // (see `Plan::batches`): the engines need no mode of their own for it.
+        ControllerMode::Robust => (mode::MATCHED, 0),
+    }
+}
+
+/// The batches of a plan: the main one, and the robust-controller runs on a copy of the bundle
+/// whose every case holds the robust controller; `main_idx` / `robust_idx` map their runs back to
+/// [`Plan::runs`].
+pub struct Batches {
+    /// Every run except the robust-controller ones.
+    pub main: Batch,
+    /// Indices in [`Plan::runs`] of the runs of `main`.
+    pub main_idx: Vec<usize>,
+    /// The robust-controller runs, if any.
+    pub robust: Option<Batch>,
+    /// Indices in [`Plan::runs`] of the runs of `robust`.
+    pub robust_idx: Vec<usize>,
+}
+
+/// The outputs of a plan's runs, in [`Plan::runs`] order.
+pub struct Outputs {
+    /// One output per run.
+    pub runs: Vec<RunOutput>,
+    /// Recorded histories, `run` an index in [`Plan::runs`], sorted by it.
+    pub histories: Vec<RunHistory>,
+    /// What actually ran.
+    pub used: UsedBackend,
+}
+
+impl Plan {
+    /// Expands the grid (this shard of it), pairs every run with its scenario's open-loop run, and
+    /// checks the recorded histories and the memory the engine would need. Errors are bad input.
+    pub fn new(
+        bundle: Bundle,
+        bundle_sha: String,
+        spec: SweepSpec,
+        shard: Option<Shard>,
+        histories: Vec<usize>,
+    ) -> Result<Plan, Error> {
+        let mut scenarios = scenario::expand(&spec, bundle.airspeed_mps);
+        if let Some(sh) = shard {
+            scenarios = scenario::shard(&scenarios, sh.k, sh.n).map_err(Error::bad)?;
+        }
+        if scenarios.is_empty() {
+            return Err(Error::bad(
+                "the scenario grid (or this shard of it) is empty",
+            ));
+        }
+        // Every scenario runs open loop (the reference for the reduction) and under every mode.
+        let modes = spec.run_modes();
+        let ol = modes
+            .iter()
+            .position(|m| *m == ControllerMode::OpenLoop)
+            .ok_or_else(|| Error::bad("the controller modes must include open-loop"))?;
+        let case_kg = bundle.case_masses_kg();
+        let nm = modes.len();
+        let mut runs = Vec::with_capacity(scenarios.len() * nm);
+        for (si, s) in scenarios.iter().enumerate() {
+            for m in &modes {
+                let (code, fixed) = mode_code(m);
+                runs.push(PlannedRun {
+                    scenario: si,
+                    mode: *m,
+                    open_loop: si * nm + ol,
+                    spec: RunSpec {
+                        hgust_m: s.hgust_m,
+                        amplitude_mps: s.amplitude_mps,
+                        mass: s.mass.mass_spec(&case_kg),
+                        mode: code,
+                        fixed_case: fixed,
+                    },
+                });
+            }
+        }
+        let sim = SimSettings {
+            dt_s: spec.dt_s,
+            duration_s: spec.duration_for(bundle.airspeed_mps),
+            t_gust_s: spec.t_gust_s,
+            exc_u_ail_rad: spec.excitation.u_ail_step_rad,
+            exc_t_s: spec.excitation.t_step_s,
+            defl_limit_rad: spec.limits.deflection_rad,
+            rate_limit_rad_s: spec.limits.rate_rad_s,
+        };
+        for id in &histories {
+            if !scenarios.iter().any(|sc| sc.id == *id) {
+                return Err(Error::bad(format!(
+                    "--histories: scenario {id} is not in this grid (or shard)"
+                )));
+            }
+        }
+        let plan = Plan {
+            bundle,
+            bundle_sha,
+            spec,
+            scenarios,
+            modes,
+            runs,
+            sim,
+            shard,
+            histories,
+        };
+        plan.check_memory()?;
+        Ok(plan)
+    }
+
+    /// Refuses a grid whose states, outputs and histories would not fit the engine's memory budget.
+    fn check_memory(&self) -> Result<(), Error> {
+        let b = &self.bundle;
+        let n_x = b.mass_grid.first().map_or(0, |g| g.plant.n_states());
+        let per_run: usize = n_x
+            + b.cases
+                .iter()
+                .map(|c| c.mdf.as_ref().map_or(0, |q| q.n_states() + 3))
+                .sum::<usize>()
+            + b.cases
+                .iter()
+                .map(|c| c.controller.as_ref().map_or(0, |k| k.n_states()))
+                .sum::<usize>();
+        scenario::check_memory(
+            &scenario::GridSize {
+                n_runs: self.runs.len(),
+                states_per_run: per_run,
+                n_steps: self.spec.n_steps(b.airspeed_mps),
+                per_run_step_values: 0,
+                history_runs: self.histories.len() * self.modes.len(),
+                history_columns: 5 + 3 * b.cases.len(),
+            },
+            scenario::DEFAULT_MEMORY_LIMIT_BYTES,
+        )
+        .map(|_| ())
+        .map_err(Error::bad)
+    }
+
+    /// Builds the batches (errors are bad input: a bundle the engine cannot step as asked).
+    pub fn batches(&self) -> Result<Batches, Error> {
+        let is_robust = |i: &usize| self.runs[*i].mode == ControllerMode::Robust;
+        let main_idx: Vec<usize> = (0..self.runs.len()).filter(|i| !is_robust(i)).collect();
+        let robust_idx: Vec<usize> = (0..self.runs.len()).filter(is_robust).collect();
+        let pick =
+            |idx: &[usize]| -> Vec<RunSpec> { idx.iter().map(|&i| self.runs[i].spec).collect() };
+        let main = build_batch(&self.bundle, &pick(&main_idx), &self.sim).map_err(Error::bad)?;
+        let robust = if robust_idx.is_empty() {
+            None
+        } else {
+            let mut rb = self.bundle.clone();
+            let k = rb.robust_controller.clone();
+            for c in &mut rb.cases {
+                c.controller.clone_from(&k);
+                c.mdf = None;
+            }
+            Some(build_batch(&rb, &pick(&robust_idx), &self.sim).map_err(Error::bad)?)
+        };
+        Ok(Batches {
+            main,
+            main_idx,
+            robust,
+            robust_idx,
+        })
+    }
+
+    /// Runs the batches on `backend` (`cpu` configures the CPU backend), counting finished runs in
+    /// `done`; the outputs come back in [`Plan::runs`] order.
+    pub fn execute(
+        &self,
+        batches: &Batches,
+        backend: &Backend,
+        cpu: &CpuBackend,
+        precision: Precision,
+        done: &AtomicUsize,
+    ) -> Result<Outputs, EngineError> {
+        let wants_history = |ri: usize| {
+            self.histories
+                .contains(&self.scenarios[self.runs[ri].scenario].id)
+        };
+        let history_of = |idx: &[usize]| -> Vec<usize> {
+            (0..idx.len()).filter(|j| wants_history(idx[*j])).collect()
+        };
+        let (o, mut h, used) = run_backend(
+            backend,
+            cpu,
+            &batches.main,
+            precision,
+            &history_of(&batches.main_idx),
+            done,
+        )?;
+        for hh in &mut h {
+            hh.run = batches.main_idx[hh.run];
+        }
+        let Some(rb) = &batches.robust else {
+            return Ok(Outputs {
+                runs: o,
+                histories: h,
+                used,
+            });
+        };
+        let (ro, rh, _) = run_backend(
+            backend,
+            cpu,
+            rb,
+            precision,
+            &history_of(&batches.robust_idx),
+            done,
+        )?;
+        let mut all = vec![None; self.runs.len()];
+        for (j, v) in o.into_iter().enumerate() {
+            all[batches.main_idx[j]] = Some(v);
+        }
+        for (j, v) in ro.into_iter().enumerate() {
+            all[batches.robust_idx[j]] = Some(v);
+        }
+        for mut hh in rh {
+            hh.run = batches.robust_idx[hh.run];
+            h.push(hh);
+        }
+        h.sort_by_key(|hh| hh.run);
+        Ok(Outputs {
+            runs: all.into_iter().map(|v| v.expect("every run ran")).collect(),
+            histories: h,
+            used,
+        })
+    }
+
+    /// The result rows: one per scenario and mode, with the open-loop peak of the same scenario.
+    pub fn rows(&self, batches: &Batches, outputs: &[RunOutput]) -> Vec<ScenarioRow> {
+        let labels = self.bundle.case_labels();
+        let case_kg = self.bundle.case_masses_kg();
+        let t_gust = batches
+            .main
+            .runs
+            .first()
+            .map_or(self.spec.t_gust_s, |r| r.t_gust_s);
+        let mut rows = Vec::with_capacity(self.runs.len());
+        for (ri, run) in self.runs.iter().enumerate() {
+            let s = &self.scenarios[run.scenario];
+            let m = &run.mode;
+            let o = &outputs[ri];
+            let ol = &outputs[run.open_loop];
+            let peak = o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm);
+            let peak_ol = ol.wrbm_peak_pos_nm.max(ol.wrbm_peak_neg_nm);
+            let ok = o.status == status::OK && ol.status == status::OK;
+            rows.push(ScenarioRow {
+                scenario: s.id,
+                hgust_m: s.hgust_m,
+                amplitude_mps: s.amplitude_mps,
+                amplitude_spec: s.amplitude.label(),
+                mass_trajectory: s.mass.label(&labels),
+                tip_mass_at_gust_kg: s.mass.tip_mass_at(t_gust, &case_kg),
+                controller: m.label(&labels),
+                wrbm_peak_nm: peak,
+                wrbm_peak_pos_nm: o.wrbm_peak_pos_nm,
+                wrbm_peak_neg_nm: -o.wrbm_peak_neg_nm,
+                wrbm_peak_ol_nm: peak_ol,
+                reduction_pct: if ok && peak_ol > 0.0 {
+                    100.0 * (1.0 - peak / peak_ol)
+                } else {
+                    f64::NAN
+                },
+                case_selected_at_gust: if o.case_at_gust == NO_CASE || *m == ControllerMode::Robust
+                {
+                    String::new()
+                } else {
+                    labels
+                        .get(o.case_at_gust as usize)
+                        .cloned()
+                        .unwrap_or_default()
+                },
+                status: status::label(o.status).to_string(),
+            });
+        }
+        rows
+    }
+
+    /// The recorded histories as `histories.csv` columns.
+    pub fn histories(&self, histories: Vec<RunHistory>) -> Vec<History> {
+        let labels = self.bundle.case_labels();
+        histories
+            .into_iter()
+            .map(|h| {
+                let run = &self.runs[h.run];
+                let mut columns = vec![
+                    ("tip_mass_kg".to_string(), h.tip_mass_kg),
+                    ("w_gust_mps".to_string(), h.w_gust_mps),
+                    ("wrbm_nm".to_string(), h.wrbm_nm),
+                    ("u_ail_rad".to_string(), h.u_ail_rad),
+                    ("u_rud_rad".to_string(), h.u_rud_rad),
+                ];
+                for (i, v) in h.r.into_iter().enumerate() {
+                    columns.push((format!("r_{}", i + 1), v));
+                }
+                for (i, v) in h.r_e.into_iter().enumerate() {
+                    columns.push((format!("re_{}", i + 1), v));
+                }
+                for (i, v) in h.s.into_iter().enumerate() {
+                    columns.push((format!("s_{}", i + 1), v));
+                }
+                History {
+                    scenario: self.scenarios[run.scenario].id,
+                    controller: run.mode.label(&labels),
+                    t_s: h.t_s,
+                    columns,
+                }
+            })
+            .collect()
+    }
+
+    /// `run.json` of this plan's run: what ran, on how many threads, in how long.
+    pub fn run_info(
+        &self,
+        batches: &Batches,
+        used: &UsedBackend,
+        rows: &[ScenarioRow],
+        threads: usize,
+        wall_s: f64,
+    ) -> RunInfo {
+        let run_steps =
+            batches.main.run_steps() + batches.robust.as_ref().map_or(0, |b| b.run_steps());
+        RunInfo {
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            bundle_name: self.bundle.name.clone(),
+            bundle_sha256: self.bundle_sha.clone(),
+            backend: used.backend.clone(),
+            adapter: used.adapter.clone(),
+            driver: used.driver.clone(),
+            precision: used.precision.label().to_string(),
+            dt_s: self.sim.dt_s,
+            steps: u64::from(batches.main.header.n_steps),
+            n_scenarios: self.scenarios.len(),
+            n_runs: self.runs.len(),
+            threads,
+            shard: self.shard.map(|s| s.to_string()),
+            wall_time_s: wall_s,
+            scenario_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
+            n_flagged: rows
+                .iter()
+                .filter(|r| r.status != crate::report::STATUS_OK)
+                .count(),
+        }
+    }
+}
