@@ -23,7 +23,7 @@
 // iterations per invocation (DESIGN.md §5.1) and every dispatch short for GPU watchdogs.
 //
 // The structs below mirror src/engine/batch.rs with f64 fields turned into f32, and the private structs
-// of src/engine/gpu.rs; a test checks every size and offset against the Rust side with naga.
+// of src/engine/gpu/layout.rs; a test checks every size and offset against the Rust side with naga.
 
 const TILE: u32 = 32u;             // columns (runs) per workgroup
 const ROW_GROUPS: u32 = 8u;        // invocations per column
@@ -118,7 +118,7 @@ struct RunOutput {
     status: u32,
 }
 
-// Per column, derived on the host in f64 (gpu.rs `ColAux`).
+// Per column, derived on the host in f64 (gpu/layout.rs `ColAux`).
 struct ColAux {
     // Index of the run in the batch, or NO_CASE for a padding column.
     run: u32,
@@ -130,7 +130,7 @@ struct ColAux {
     tau_offset_s: f32,
 }
 
-// Rows of the state buffers and derived constants (gpu.rs `StateLayout`).
+// Rows of the state buffers and derived constants (gpu/layout.rs `StateLayout`).
 struct StateLayout {
     n_cols: u32,       // columns of this chunk (row stride of stf / stu)
     x: u32,            // plant states, 2 buffers of n_x rows
