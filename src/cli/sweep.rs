@@ -6,11 +6,50 @@ use crate::engine::{BackendChoice, CpuBackend, Precision};
 use crate::report;
 use crate::scenario::{self, ControllerMode, SweepOverrides};
 use crate::sweep::Plan;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// `--backend`: the command-line spelling of [`BackendChoice`] (the engine knows nothing of clap).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    /// GPU if an adapter exists, else the CPU (with one line on stderr).
+    Auto,
+    /// The CPU backend (rayon).
+    Cpu,
+    /// The GPU backend (wgpu); an error if no adapter exists.
+    Gpu,
+}
+
+impl From<BackendArg> for BackendChoice {
+    fn from(a: BackendArg) -> Self {
+        match a {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Gpu => BackendChoice::Gpu,
+        }
+    }
+}
+
+/// `--precision`: the command-line spelling of [`Precision`].
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PrecisionArg {
+    /// Double precision (the reference).
+    F64,
+    /// Single precision (the fast path, and what the GPU computes).
+    F32,
+}
+
+impl From<PrecisionArg> for Precision {
+    fn from(a: PrecisionArg) -> Self {
+        match a {
+            PrecisionArg::F64 => Precision::F64,
+            PrecisionArg::F32 => Precision::F32,
+        }
+    }
+}
 
 /// Arguments of the main sweep (DESIGN.md §4.1).
 #[derive(Args, Debug, Clone)]
@@ -38,11 +77,11 @@ pub struct SweepArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Backend.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
     /// Stepping precision (the GPU always steps in f32).
     #[arg(long, value_enum)]
-    pub precision: Option<Precision>,
+    pub precision: Option<PrecisionArg>,
     /// Simulation step [s] (default 0.002).
     #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
@@ -209,8 +248,9 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     check_writable(&out)?;
     let batches = p.batches()?;
     let threads = worker_threads(a.threads, a.quiet)?;
-    let precision = a.precision.unwrap_or(Precision::F64);
-    let backend = crate::engine::select_backend(a.backend, a.quiet).map_err(CliError::bad)?;
+    let precision = a.precision.map_or(Precision::F64, Precision::from);
+    let backend =
+        crate::engine::select_backend(a.backend.into(), a.quiet).map_err(CliError::bad)?;
     let done = Arc::new(AtomicUsize::new(0));
     let stop = Arc::new(AtomicBool::new(false));
     let bar = (!a.quiet).then(|| progress_thread(p.runs.len(), done.clone(), stop.clone()));

@@ -16,7 +16,7 @@ pub use build::{build_batch, MassSpec, RunSpec, SimSettings};
 pub use cpu::{CpuBackend, CpuResult, Real, RunHistory};
 
 /// Floating-point precision of the time stepping.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
     /// Double precision (the reference).
@@ -88,7 +88,7 @@ pub struct UsedBackend {
 }
 
 /// Backend selection (`--backend`).
-#[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
 pub enum BackendChoice {
     /// GPU if an adapter exists, else the CPU (with one line on stderr).
     Auto,
