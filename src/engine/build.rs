@@ -2,6 +2,7 @@
 //! exactly (ZOH on commands, FOH on the gust: NOTE.md §6), and every run is turned into Pod parameters.
 
 use super::batch::{mode, Batch, BatchHeader, RoutedSys, RunParams, SysDesc, NO_CASE, NO_SLOT};
+use super::evaluator::{Evaluator, Switching};
 use super::EngineError;
 use crate::bundle::{Bundle, System};
 use crate::lti::discretize::{foh_matrices, zoh_matrices, Hold};
@@ -360,18 +361,11 @@ pub fn build_batch(
         }
     }
     // Evaluator (Eq. 19-20) and switching low-pass (Eq. 21), exact at dt.
-    let ev = &bundle.evaluator;
-    let lam = ev.lambda_per_s;
-    let decay = (-lam * dt).exp();
-    let gain = if lam > 0.0 { (1.0 - decay) / lam } else { dt };
+    let ev = Evaluator::exact(&bundle.evaluator, dt);
     let sw = &bundle.switching;
-    let (w0, z) = (sw.omega0_rad_s, sw.zeta);
-    let a_lp = nalgebra::dmatrix![0.0, 1.0; -w0 * w0, -2.0 * z * w0];
-    let b_lp = nalgebra::dmatrix![0.0; w0 * w0];
-    let (phi_lp, g_lp) = zoh_matrices(&a_lp, &b_lp, dt);
-    let x1 = (Mat::identity(2, 2) - &phi_lp)
-        .try_inverse()
-        .map(|m| m * &g_lp)
+    let lp = Switching::exact(sw, dt);
+    let x1 = lp
+        .x1
         .ok_or_else(|| EngineError::Run("switching low-pass has a pole at z = 1".into()))?;
     if nc > 0 && sw.initial_case >= nc {
         return Err(EngineError::Run(format!(
@@ -469,17 +463,12 @@ pub fn build_batch(
         airspeed_mps: bundle.airspeed_mps,
         eval_alpha: ev.alpha,
         eval_beta: ev.beta,
-        eval_decay: decay,
-        eval_gain: gain,
-        sw_phi: [
-            phi_lp[(0, 0)],
-            phi_lp[(0, 1)],
-            phi_lp[(1, 0)],
-            phi_lp[(1, 1)],
-        ],
-        sw_gamma: [g_lp[(0, 0)], g_lp[(1, 0)]],
-        sw_c: [1.0, 0.0],
-        sw_x1: [x1[(0, 0)], x1[(1, 0)]],
+        eval_decay: ev.decay,
+        eval_gain: ev.gain,
+        sw_phi: lp.phi,
+        sw_gamma: lp.gamma,
+        sw_c: lp.c,
+        sw_x1: x1,
         diverge_bound: 1e8,
         n_runs: u32_of(runs.len(), "runs")?,
         n_steps,

@@ -14,12 +14,14 @@
 //! 4. `y += D_u u`; WRBM increment since the gust start updates the peaks;
 //! 5. MDFs (Eq. 16): `r_i = C_q q_i + D_q [y; u]`; evaluators (Eq. 19-20, exact discretisation):
 //!    `r_e,i = beta x_e,i + alpha r_i^2`, `x_e,i += ...`; switching (Eq. 21-22): `s*` = argmin r_e (ties
-//!    keep the previous choice), `s_i` = second-order low-pass of `s*_i`;
+//!    keep the previous choice), `s_i` = second-order low-pass of `s*_i` (all in
+//!    [`super::evaluator`]);
 //! 6. state updates of plant, controllers and MDFs (each at its own rate).
 
 use super::batch::{
     mode, status, Batch, RoutedSys, RunOutput, RunParams, SysDesc, NO_CASE, NO_SLOT,
 };
+use super::evaluator::{Detector, Evaluator, Switching};
 use super::EngineError;
 use crate::gust::one_minus_cos;
 use nalgebra::DMatrix;
@@ -480,6 +482,9 @@ impl<T: Real> PlantNow<T> {
 
 /// Steps one block of runs (all with the same mass trajectory) through the whole time window.
 // The per-column loops index several parallel per-run arrays at once; ranges read clearer there.
+// Long (about 290 lines) on purpose: one time loop through the six stages of the module header, in
+// one body so that the per-step order of operations (on which the bit-identical results rest)
+// reads in one place; the evaluator and switching of stage 5 are in `super::evaluator`.
 #[allow(clippy::too_many_lines, clippy::needless_range_loop)]
 fn step_block<T: Real>(
     batch: &Batch,
@@ -536,18 +541,9 @@ fn step_block<T: Real>(
     let mut sig = DMatrix::<T>::zeros(ny + 2, nb);
     // Per-column scalar state (f64 for the evaluator and switching: a few flops per column).
     let ic = h.initial_case as usize;
-    let mut x_e = vec![vec![0.0f64; nc]; nb];
+    let (evaluator, switching) = (Evaluator::of_header(h), Switching::of_header(h));
     let mut r_now = vec![vec![0.0f64; nc]; nb];
-    let mut re_now = vec![vec![0.0f64; nc]; nb];
-    let mut sw_x = vec![vec![[0.0f64; 2]; nc]; nb];
-    let mut s_now = vec![vec![0.0f64; nc]; nb];
-    let mut best = vec![ic; nb];
-    for c in 0..nb {
-        if nc > 0 {
-            sw_x[c][ic] = h.sw_x1;
-            s_now[c][ic] = 1.0;
-        }
-    }
+    let mut det = vec![Detector::new(nc, ic, h.sw_x1); nb];
     let mut u_prev = vec![[0.0f64; 2]; nb];
     let mut out: Vec<RunOutput> = runs
         .iter()
@@ -634,7 +630,7 @@ fn step_block<T: Real>(
                     mode::FIXED => add(r.fixed_case as usize, 1.0),
                     mode::MMAC => {
                         for i in 0..nc {
-                            add(i, s_now[c][i]);
+                            add(i, det[c].s[i]);
                         }
                     }
                     _ => {}
@@ -687,7 +683,7 @@ fn step_block<T: Real>(
                     _ if nc > 0 && use_mdf => {
                         let mut bi = 0;
                         for i in 1..nc {
-                            if s_now[c][i] > s_now[c][bi] {
+                            if det[c].s[i] > det[c].s[bi] {
                                 bi = i;
                             }
                         }
@@ -723,27 +719,7 @@ fn step_block<T: Real>(
                 }
             }
             for c in 0..nb {
-                for i in 0..nc {
-                    let r2 = r_now[c][i] * r_now[c][i];
-                    re_now[c][i] = h.eval_beta * x_e[c][i] + h.eval_alpha * r2;
-                    x_e[c][i] = h.eval_decay * x_e[c][i] + h.eval_gain * r2;
-                }
-                let mut b = best[c];
-                for i in 0..nc {
-                    if re_now[c][i] < re_now[c][b] {
-                        b = i;
-                    }
-                }
-                best[c] = b;
-                for i in 0..nc {
-                    let star = if i == b { 1.0 } else { 0.0 };
-                    let [x0, x1] = sw_x[c][i];
-                    s_now[c][i] = h.sw_c[0] * x0 + h.sw_c[1] * x1;
-                    sw_x[c][i] = [
-                        h.sw_phi[0] * x0 + h.sw_phi[1] * x1 + h.sw_gamma[0] * star,
-                        h.sw_phi[2] * x0 + h.sw_phi[3] * x1 + h.sw_gamma[1] * star,
-                    ];
-                }
+                det[c].step(&evaluator, &switching, &r_now[c]);
             }
         }
         // Histories.
@@ -758,8 +734,8 @@ fn step_block<T: Real>(
             if use_mdf {
                 for i in 0..nc {
                     hh.r[i].push(r_now[c][i]);
-                    hh.r_e[i].push(re_now[c][i]);
-                    hh.s[i].push(s_now[c][i]);
+                    hh.r_e[i].push(det[c].r_e[i]);
+                    hh.s[i].push(det[c].s[i]);
                 }
             }
         }
