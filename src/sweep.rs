@@ -333,12 +333,26 @@ impl Plan {
         rows
     }
 
-    /// The recorded histories as `histories.csv` columns.
+    /// The recorded histories as `histories.csv` columns. Every history has the same columns:
+    /// runs without MDFs (the robust controller's batch) get the residual and switching columns of
+    /// the others filled with NaN (they have none), so a robust run's history sits beside the rest.
     pub fn histories(&self, histories: Vec<RunHistory>) -> Vec<History> {
         let labels = self.bundle.case_labels();
+        let n_r = histories.iter().map(|h| h.r.len()).max().unwrap_or(0);
+        let n_re = histories.iter().map(|h| h.r_e.len()).max().unwrap_or(0);
+        let n_s = histories.iter().map(|h| h.s.len()).max().unwrap_or(0);
         histories
             .into_iter()
-            .map(|h| {
+            .map(|mut h| {
+                let nan = vec![f64::NAN; h.t_s.len()];
+                h.r.resize(n_r, nan.clone());
+                h.r_e.resize(n_re, nan.clone());
+                h.s.resize(n_s, nan.clone());
+                for v in h.r.iter_mut().chain(&mut h.r_e).chain(&mut h.s) {
+                    if v.is_empty() {
+                        v.clone_from(&nan);
+                    }
+                }
                 let run = &self.runs[h.run];
                 let mut columns = vec![
                     ("tip_mass_kg".to_string(), h.tip_mass_kg),

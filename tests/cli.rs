@@ -394,6 +394,40 @@ fn no_wayland_noise_without_xdg_runtime_dir() {
     assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
 }
 
+/// Histories of a scenario run under the robust controller (whose batch has no MDFs) sit beside
+/// the others with NaN residual columns; this failed with "column 'r_1' has 0 values" (issue 12).
+#[test]
+fn robust_runs_have_histories_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = sweep(
+        &[
+            "--hgust",
+            "8",
+            "--cases",
+            "450g",
+            "--controller",
+            "matched,robust",
+            "--histories",
+            "0",
+            "--t-gust",
+            "3",
+            "--duration",
+            "4.5",
+            "--quiet",
+            "--out",
+            "r",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (head, rows) = read_csv(&dir.path().join("r/histories.csv"));
+    let (ctl, r1) = (col(&head, "controller"), col(&head, "r_1"));
+    let robust: Vec<&Vec<String>> = rows.iter().filter(|r| r[ctl] == "robust").collect();
+    assert!(!robust.is_empty());
+    assert!(robust.iter().all(|r| r[r1] == "NaN"), "{:?}", robust[0]);
+    assert!(rows.iter().any(|r| r[ctl] == "matched" && r[r1] != "NaN"));
+}
+
 /// `--threads` far above the cores (issue 11: 100000 appeared to hang) is capped with one note and
 /// the results equal those of a normal thread count.
 #[test]
