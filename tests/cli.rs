@@ -33,6 +33,21 @@ fn col(head: &[String], name: &str) -> usize {
         .unwrap_or_else(|| panic!("no column {name} in {head:?}"))
 }
 
+/// One gust on the 450 g case, results in `r` (backend left to `auto`).
+const ONE_GUST: &[&str] = &[
+    "--hgust",
+    "8",
+    "--cases",
+    "450g",
+    "--t-gust",
+    "3",
+    "--duration",
+    "4.5",
+    "--quiet",
+    "--out",
+    "r",
+];
+
 /// A short, cheap sweep used by several tests (2 gusts, 3 cases, short window).
 const SMALL: &[&str] = &[
     "--hgust",
@@ -370,21 +385,8 @@ fn model_default_tip_mass_fits_the_description() {
 fn no_wayland_noise_without_xdg_runtime_dir() {
     let dir = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sweep"))
-        .args([
-            "--hgust",
-            "8",
-            "--cases",
-            "450g",
-            "--controller",
-            "open-loop",
-            "--t-gust",
-            "3",
-            "--duration",
-            "4.5",
-            "--quiet",
-            "--out",
-            "r",
-        ])
+        .args(ONE_GUST)
+        .args(["--controller", "open-loop"])
         .current_dir(dir.path())
         .env_remove("XDG_RUNTIME_DIR")
         .env_remove("NODEVICE_SELECT")
@@ -399,26 +401,12 @@ fn no_wayland_noise_without_xdg_runtime_dir() {
 #[test]
 fn robust_runs_have_histories_too() {
     let dir = tempfile::tempdir().unwrap();
-    let o = sweep(
-        &[
-            "--hgust",
-            "8",
-            "--cases",
-            "450g",
-            "--controller",
-            "matched,robust",
-            "--histories",
-            "0",
-            "--t-gust",
-            "3",
-            "--duration",
-            "4.5",
-            "--quiet",
-            "--out",
-            "r",
-        ],
-        dir.path(),
-    );
+    let args = [
+        ONE_GUST,
+        &["--controller", "matched,robust", "--histories", "0"],
+    ]
+    .concat();
+    let o = sweep(&args, dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
     let (head, rows) = read_csv(&dir.path().join("r/histories.csv"));
     let (ctl, r1) = (col(&head, "controller"), col(&head, "r_1"));

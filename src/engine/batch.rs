@@ -241,3 +241,15 @@ const _: () = assert!(std::mem::size_of::<RoutedSys>() == 40);
 const _: () = assert!(std::mem::size_of::<RunParams>() == 11 * 8 + 6 * 4);
 const _: () = assert!(std::mem::size_of::<RunOutput>() == 3 * 8 + 2 * 4);
 const _: () = assert!(std::mem::size_of::<BatchHeader>() == 17 * 8 + 14 * 4);
+
+/// Mass trajectory key: runs (columns) with equal keys share the plant at every step; both
+/// backends group runs by it.
+pub fn mass_key(r: &RunParams) -> [u64; 5] {
+    [
+        r.mass_from_kg.to_bits(),
+        r.mass_to_kg.to_bits(),
+        r.ramp_t0_s.to_bits(),
+        r.ramp_duration_s.to_bits(),
+        u64::from(r.slot),
+    ]
+}

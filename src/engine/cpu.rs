@@ -19,7 +19,7 @@
 //! 6. state updates of plant, controllers and MDFs (each at its own rate).
 
 use super::batch::{
-    mode, status, Batch, RoutedSys, RunOutput, RunParams, SysDesc, NO_CASE, NO_SLOT,
+    mass_key, mode, status, Batch, RoutedSys, RunOutput, RunParams, SysDesc, NO_CASE, NO_SLOT,
 };
 use super::evaluator::{Detector, Evaluator, Switching};
 use super::EngineError;
@@ -257,17 +257,6 @@ impl Default for CpuBackend {
             flush: true,
         }
     }
-}
-
-/// Mass trajectory key: runs with equal keys share the plant at every step.
-fn mass_key(r: &RunParams) -> [u64; 5] {
-    [
-        r.mass_from_kg.to_bits(),
-        r.mass_to_kg.to_bits(),
-        r.ramp_t0_s.to_bits(),
-        r.ramp_duration_s.to_bits(),
-        u64::from(r.slot),
-    ]
 }
 
 /// Tip mass of a run at time t [kg] (the run's [`super::MassSpec`]).

@@ -5,7 +5,7 @@
 
 use super::layout::{f32_of, ColAux, Dispatch, RunOutputGpu, RunParamsGpu, StateLayout};
 use super::layout::{CHUNK_K, CHUNK_K4, CHUNK_ROWS, COL_WG, TILE};
-use crate::engine::batch::{mode, Batch, RunParams, NO_SLOT};
+use crate::engine::batch::{mass_key, mode, Batch, RunParams, NO_SLOT};
 use crate::engine::EngineError;
 
 /// Mesa (llvmpipe/lavapipe) ends every invocation after 65,535 loop iterations in total. Each
@@ -42,17 +42,6 @@ impl GpuKernel {
             GpuKernel::Column => COL_WG,
         }
     }
-}
-
-/// Mass trajectory key: columns with equal keys share the plant at every step (as cpu.rs `mass_key`).
-fn mass_key(r: &RunParams) -> [u64; 5] {
-    [
-        r.mass_from_kg.to_bits(),
-        r.mass_to_kg.to_bits(),
-        r.ramp_t0_s.to_bits(),
-        r.ramp_duration_s.to_bits(),
-        u64::from(r.slot),
-    ]
 }
 
 /// Columns of the device batch: runs sorted by mass trajectory (stable). For the tiled kernel they are

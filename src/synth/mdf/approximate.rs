@@ -2,7 +2,7 @@
 //! where exact gust decoupling is impossible: Kalman-type observer residuals, the best-ratio
 //! residual direction, fixed-order reduction and the normalisation of the exact design.
 
-use super::direction::{dominant_direction, energy, symmetrising_scales};
+use super::direction::{dominant_direction, energy, normalised_scales};
 use super::internal::{gain, internal_form, products};
 use super::prepare::{prepare_family, Family, Prepared};
 use super::reduce::weighted_balancing;
@@ -138,19 +138,7 @@ pub fn synthesize_mdfs_approximate(
         orders.push(order);
     }
     let g = approximate_gaps(&fixed, &fam, opts)?;
-    let off: Vec<Vec<f64>> = (0..n_models)
-        .map(|i| {
-            (0..n_models)
-                .map(|j| if i == j { 0.0 } else { g[i][j] })
-                .collect()
-        })
-        .collect();
-    let mut c = symmetrising_scales(&off);
-    let gmin = (0..n_models)
-        .flat_map(|i| (0..n_models).filter(move |&j| j != i).map(move |j| (i, j)))
-        .map(|(i, j)| c[i] * g[i][j])
-        .fold(f64::INFINITY, f64::min);
-    c.iter_mut().for_each(|x| *x /= gmin);
+    let c = normalised_scales(&g);
     let scale = |q: &StateSpace<Discrete>, k: f64| {
         q.with_matrices(q.a().clone(), q.b().clone(), q.c() * k, q.d() * k)
             .map_err(lti("scaled filter"))

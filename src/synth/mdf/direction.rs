@@ -72,6 +72,27 @@ pub fn symmetrising_scales(g: &[Vec<f64>]) -> Vec<f64> {
     a.iter().map(|x| x.exp()).collect()
 }
 
+/// Filter scales c_i for a gap matrix g (n x n): [`symmetrising_scales`] of its off-diagonal part,
+/// normalised so that the smallest off-diagonal c_i g_ij is 1 (the one normalisation of the exact
+/// and the approximate synthesis).
+pub(super) fn normalised_scales(g: &[Vec<f64>]) -> Vec<f64> {
+    let n_models = g.len();
+    let off: Vec<Vec<f64>> = (0..n_models)
+        .map(|i| {
+            (0..n_models)
+                .map(|j| if i == j { 0.0 } else { g[i][j] })
+                .collect()
+        })
+        .collect();
+    let mut c = symmetrising_scales(&off);
+    let gmin = (0..n_models)
+        .flat_map(|i| (0..n_models).filter(move |&j| j != i).map(move |j| (i, j)))
+        .map(|(i, j)| c[i] * g[i][j])
+        .fold(f64::INFINITY, f64::min);
+    c.iter_mut().for_each(|x| *x /= gmin);
+    c
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

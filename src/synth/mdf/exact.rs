@@ -2,7 +2,7 @@
 //! vector filters, the common residual direction, scalar filters, the exactness check, the
 //! normalisation of paper Eq. 23 and the reductions.
 
-use super::direction::{dominant_direction, energy, symmetrising_scales};
+use super::direction::{dominant_direction, energy, normalised_scales};
 use super::internal::{gain, internal_form, products};
 use super::prepare::{prepare_family, Family};
 use super::reduce::reduce_filter;
@@ -115,23 +115,7 @@ pub fn synthesize_mdfs(
             });
         }
     }
-    let off: Vec<Vec<f64>> = (0..n_models)
-        .map(|i| {
-            (0..n_models)
-                .map(|j| if i == j { 0.0 } else { g[i][j] })
-                .collect()
-        })
-        .collect();
-    let mut c = symmetrising_scales(&off);
-    let mut gmin = f64::INFINITY;
-    for i in 0..n_models {
-        for j in 0..n_models {
-            if i != j {
-                gmin = gmin.min(c[i] * g[i][j]);
-            }
-        }
-    }
-    c.iter_mut().for_each(|x| *x /= gmin);
+    let c = normalised_scales(&g);
     // 5. Scaled full filters, exact norms, reductions.
     let mut designs = Vec::with_capacity(n_models);
     for i in 0..n_models {
