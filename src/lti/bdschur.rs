@@ -212,7 +212,7 @@ fn condition_number(t: &Mat) -> f64 {
     if t.nrows() == 0 {
         return 1.0;
     }
-    let (_, sv, _) = super::reduce::jacobi_svd(t);
+    let (_, sv, _) = super::linalg::jacobi_svd(t);
     let (hi, lo) = (sv[0], sv[sv.len() - 1]);
     if lo > 0.0 {
         hi / lo

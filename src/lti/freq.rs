@@ -12,7 +12,9 @@
 //! Poles are the eigenvalues of `A` by the real Schur form of the balanced matrix (nalgebra's
 //! implicit double-shift QR iteration), sorted by modulus.
 
-use super::discretize::balance;
+use super::linalg::balance;
+// Moved to `linalg` (shared with `discretize`); this path is kept.
+pub use super::linalg::eigenvalues;
 use super::{LtiError, Mat, StateSpace, TimeDomain};
 use nalgebra::{Complex, DMatrix};
 use rayon::prelude::*;
@@ -21,37 +23,6 @@ type C64 = Complex<f64>;
 
 /// Work `n^2 * len` above which the frequencies are spread over the rayon pool.
 const PAR_WORK: usize = 1 << 20;
-
-/// Eigenvalues of a real square matrix (unsorted), via balancing and the real Schur form; falls back
-/// to looser deflation tolerances and then to the complex Schur form if the QR iteration stalls.
-pub fn eigenvalues(a: &Mat) -> Result<Vec<C64>, LtiError> {
-    let n = a.nrows();
-    assert!(
-        a.is_square(),
-        "eigenvalues: matrix must be square, is {}x{}",
-        n,
-        a.ncols()
-    );
-    if n == 0 {
-        return Ok(Vec::new());
-    }
-    let (ab, _) = balance(a);
-    let max_it = 100 * n.max(2);
-    for eps in [f64::EPSILON, 8.0 * f64::EPSILON, 64.0 * f64::EPSILON] {
-        if let Some(s) = nalgebra::Schur::try_new(ab.clone(), eps, max_it) {
-            return Ok(s.complex_eigenvalues().iter().copied().collect());
-        }
-    }
-    let abc: DMatrix<C64> = ab.map(|v| C64::new(v, 0.0));
-    if let Some(s) = nalgebra::Schur::try_new(abc, 8.0 * f64::EPSILON, max_it) {
-        let (_, t) = s.unpack();
-        return Ok((0..n).map(|i| t[(i, i)]).collect());
-    }
-    Err(LtiError::NotConverged {
-        what: "Schur QR iteration for the eigenvalues of A",
-        iterations: max_it,
-    })
-}
 
 /// Complex dot product `sum_j (ar_j + i ai_j)(br_j + i bi_j)` in split storage, with four
 /// independent partial sums so that the loop vectorises.

@@ -222,7 +222,7 @@ fn hinf_continuous(
         let eig = if fallback {
             match RealSchur::new(&h, what) {
                 Ok(sch) => sch.eigenvalues(),
-                Err(_) => super::freq::eigenvalues(&h)?,
+                Err(_) => super::linalg::eigenvalues(&h)?,
             }
         } else {
             RealSchur::new(&h, what)?.eigenvalues()

@@ -27,6 +27,8 @@
 //! 3x2 block whose U came back 2e-3 off is in the tests), which broke the staircase.
 
 use super::bdschur::solve_quasi_triangular_sylvester;
+// Moved to `linalg` (shared with `bdschur`); this path is kept.
+pub(crate) use super::linalg::jacobi_svd;
 use super::linalg::psd_factor;
 use super::lyap::gramians;
 use super::schur::{eigenvalues_of_schur, householder_reflectors, reorder_schur, try_real_schur};
@@ -235,70 +237,6 @@ fn stable_hsv_and_factors<T: TimeDomain>(
     Ok((hsv, Some((u, v, lc, lo))))
 }
 
-/// Thin SVD `M = U diag(s) V^T` by one-sided Jacobi (Hestenes 1958; Demmel & Veselic 1992):
-/// columns of `M V` are orthogonalised by plane rotations until every pair is orthogonal to
-/// working precision; then `s` are their norms (descending) and `U` the normalised columns.
-/// For `M` (r x c) with `k = min(r, c)`: `U` is r x k, `s` has k entries, `V` is c x k. Columns of
-/// `U` for zero singular values are zero.
-pub(crate) fn jacobi_svd(m: &Mat) -> (Mat, Vec<f64>, Mat) {
-    let (r, c) = m.shape();
-    if r < c {
-        let (u, s, v) = jacobi_svd(&m.transpose());
-        return (v, s, u);
-    }
-    let mut a = m.clone();
-    let mut v = Mat::identity(c, c);
-    let eps = f64::EPSILON;
-    for _sweep in 0..80 {
-        let mut rotated = false;
-        for p in 0..c {
-            for q in p + 1..c {
-                let (alpha, beta, gamma) = {
-                    let (x, y) = two_columns(&mut a, p, q);
-                    let g: f64 = x.iter().zip(y.iter()).map(|(s, t)| s * t).sum();
-                    (
-                        x.iter().map(|s| s * s).sum::<f64>(),
-                        y.iter().map(|t| t * t).sum::<f64>(),
-                        g,
-                    )
-                };
-                if gamma == 0.0 || gamma.abs() <= eps * (alpha * beta).sqrt() {
-                    continue;
-                }
-                rotated = true;
-                let zeta = (beta - alpha) / (2.0 * gamma);
-                let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
-                let cs = 1.0 / (1.0 + t * t).sqrt();
-                let sn = cs * t;
-                for mat in [&mut a, &mut v] {
-                    let (x, y) = two_columns(mat, p, q);
-                    for (s, t) in x.iter_mut().zip(y.iter_mut()) {
-                        let (xs, ys) = (*s, *t);
-                        *s = cs * xs - sn * ys;
-                        *t = sn * xs + cs * ys;
-                    }
-                }
-            }
-        }
-        if !rotated {
-            break;
-        }
-    }
-    let mut order: Vec<(f64, usize)> = (0..c).map(|j| (a.column(j).norm(), j)).collect();
-    order.sort_by(|x, y| y.0.partial_cmp(&x.0).expect("finite singular values"));
-    let mut u = Mat::zeros(r, c);
-    let mut vs = Mat::zeros(c, c);
-    let mut s = Vec::with_capacity(c);
-    for (k, &(sv, j)) in order.iter().enumerate() {
-        if sv > 0.0 {
-            u.column_mut(k).copy_from(&(a.column(j) / sv));
-        }
-        vs.column_mut(k).copy_from(&v.column(j));
-        s.push(sv);
-    }
-    (u, s, vs)
-}
-
 /// Largest singular value of a complex matrix E = Er + i Ei: the real matrix [Er -Ei; Ei Er] has
 /// the singular values of E, each twice. A row or column is its own Euclidean norm.
 pub(crate) fn sigma_max(e: &nalgebra::DMatrix<Complex<f64>>) -> f64 {
@@ -315,13 +253,6 @@ pub(crate) fn sigma_max(e: &nalgebra::DMatrix<Complex<f64>>) -> f64 {
         }
     });
     jacobi_svd(&big).1.first().copied().unwrap_or(0.0)
-}
-
-/// Mutable slices of columns `p < q` of a column-major matrix.
-fn two_columns(m: &mut Mat, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
-    let ld = m.nrows();
-    let (left, right) = m.as_mut_slice().split_at_mut(q * ld);
-    (&mut left[p * ld..(p + 1) * ld], &mut right[..ld])
 }
 
 /// Balanced truncation to `order` states by the square-root method (module documentation).

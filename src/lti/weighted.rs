@@ -3,8 +3,7 @@
 //! Gramians by Smith doubling (no Schur form). Written for the MDF reduction (`synth::mdf`, step 6
 //! of its module documentation), whose error contexts the failures carry.
 
-use super::linalg::psd_factor;
-use super::reduce::jacobi_svd;
+use super::linalg::{jacobi_svd, psd_factor};
 use super::{Discrete, LtiError, Mat, StateSpace};
 
 /// A failed step of [`weighted_balancing`] or [`truncate`]: what was being done and the error.
