@@ -1,0 +1,569 @@
+//! The CPU twin of `shaders/step.wgsl`: one block of runs (all with the same mass trajectory)
+//! stepped through the whole time window, stage by stage as in the module header of `cpu`. The
+//! stages carry the shader's names where the shader has them (`commands_and_peaks`,
+//! `ctrl_command`, `dominant_case`, `evaluate_and_switch`, `finish`; `tip_mass_at` and
+//! `grid_weight` live in `crate::trajectory`), so the two read side by side.
+
+use super::{tip_mass_at, Prepared, Real, RunHistory, Structured, Sys};
+use crate::engine::batch::{mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT};
+use crate::engine::evaluator::{Detector, Evaluator, Switching};
+use crate::gust::one_minus_cos;
+use crate::trajectory::grid_weight;
+use nalgebra::DMatrix;
+
+/// Outputs (with their run indices) and histories of one block.
+pub(super) type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
+
+/// Sets the entries of `m` smaller in magnitude than [`Real::FLUSH_BELOW`] to zero (when `on`).
+pub(super) fn flush_tiny<T: Real>(m: &mut DMatrix<T>, on: bool) {
+    let t = T::FLUSH_BELOW;
+    if on {
+        // A branch-free select over the contiguous storage (vectorises).
+        for v in m.as_mut_slice() {
+            *v = if v.abs() < t { T::zero() } else { *v };
+        }
+    }
+}
+
+/// `out = a * x` (no allocation).
+pub(super) fn mul<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
+    let mkn = (a.nrows(), a.ncols(), x.ncols());
+    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, false);
+}
+
+/// `out += a * x`.
+fn mul_add<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
+    let mkn = (a.nrows(), a.ncols(), x.ncols());
+    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, true);
+}
+
+/// Gathers rows `idx` of `src` into `dst` (dst has idx.len() rows).
+fn gather<T: Real>(dst: &mut DMatrix<T>, src: &DMatrix<T>, idx: &[usize]) {
+    for (r, &i) in idx.iter().enumerate() {
+        for c in 0..src.ncols() {
+            dst[(r, c)] = src[(i, c)];
+        }
+    }
+}
+
+/// Per-block state of one MDF or controller.
+struct SubState<T: Real> {
+    x: DMatrix<T>,
+    xn: DMatrix<T>,
+    inp: DMatrix<T>,
+    out: DMatrix<T>,
+}
+
+impl<T: Real> SubState<T> {
+    fn new(s: &Sys<T>, cols: usize) -> Self {
+        Self {
+            x: DMatrix::zeros(s.a.nrows(), cols),
+            xn: DMatrix::zeros(s.a.nrows(), cols),
+            inp: DMatrix::zeros(s.b.ncols(), cols),
+            out: DMatrix::zeros(s.c.nrows(), cols),
+        }
+    }
+    /// Output from the current state and input: out = C x + D inp.
+    fn output(&mut self, s: &Sys<T>) {
+        mul(&mut self.out, &s.c, &self.x);
+        mul_add(&mut self.out, &s.d, &self.inp);
+    }
+    /// State update x = A x + B inp.
+    fn advance(&mut self, s: &Sys<T>, flush: bool) {
+        mul(&mut self.xn, &s.a, &self.x);
+        mul_add(&mut self.xn, &s.b, &self.inp);
+        std::mem::swap(&mut self.x, &mut self.xn);
+        flush_tiny(&mut self.x, flush);
+    }
+}
+
+/// Current plant matrices of a block (interpolated on the mass grid while a ramp is active).
+struct PlantNow<T: Real> {
+    phi: DMatrix<T>,
+    g: DMatrix<T>,
+    c: DMatrix<T>,
+    d: DMatrix<T>,
+    key: (usize, usize, u64),
+}
+
+impl<T: Real> PlantNow<T> {
+    fn set(&mut self, plants: &[Sys<T>], (i, j, theta): (usize, usize, f64)) {
+        let key = (i, j, theta.to_bits());
+        if key == self.key {
+            return;
+        }
+        self.key = key;
+        let (p, q) = (&plants[i], &plants[j]);
+        if theta == 0.0 {
+            self.phi.copy_from(&p.a);
+            self.g.copy_from(&p.b);
+            self.c.copy_from(&p.c);
+            self.d.copy_from(&p.d);
+        } else {
+            let (w0, w1) = (T::of(1.0 - theta), T::of(theta));
+            self.phi
+                .zip_zip_apply(&p.a, &q.a, |o, a, b| *o = a * w0 + b * w1);
+            self.g
+                .zip_zip_apply(&p.b, &q.b, |o, a, b| *o = a * w0 + b * w1);
+            self.c
+                .zip_zip_apply(&p.c, &q.c, |o, a, b| *o = a * w0 + b * w1);
+            self.d
+                .zip_zip_apply(&p.d, &q.d, |o, a, b| *o = a * w0 + b * w1);
+        }
+    }
+}
+
+/// The state of one block while it steps: plant matrices of the current mass, states, outputs and
+/// commands (one column per run), controllers and MDFs, per-run detection state and results.
+struct Block<'a, T: Real> {
+    batch: &'a Batch,
+    prep: &'a Prepared<T>,
+    runs: &'a [usize],
+    /// The block's first run: every run of a block shares its mass trajectory.
+    first: &'a RunParams,
+    plant: PlantNow<T>,
+    /// Block-diagonal plant of a constant-mass slot, when structured.
+    fast: Option<&'a Structured<T>>,
+    x: DMatrix<T>,
+    xn: DMatrix<T>,
+    y: DMatrix<T>,
+    /// Inputs per column: u_ail, u_rud, w[k], w[k + 1].
+    v: DMatrix<T>,
+    /// MDF input signals per column: [y; u].
+    sig: DMatrix<T>,
+    use_ctrl: bool,
+    use_mdf: bool,
+    ctrl: Vec<SubState<T>>,
+    mdf: Vec<SubState<T>>,
+    // Per-column scalar state (f64 for the evaluator and switching: a few flops per column).
+    evaluator: Evaluator,
+    switching: Switching,
+    r_now: Vec<Vec<f64>>,
+    det: Vec<Detector>,
+    u_prev: Vec<[f64; 2]>,
+    out: Vec<RunOutput>,
+    alive: Vec<bool>,
+    hist: Vec<(usize, RunHistory)>,
+}
+
+/// Steps one block of runs (all with the same mass trajectory) through the whole time window.
+pub(super) fn step_block<T: Real>(
+    batch: &Batch,
+    prep: &Prepared<T>,
+    runs: &[usize],
+    history_runs: &[usize],
+) -> BlockResult {
+    let mut b = Block::init(batch, prep, runs, history_runs);
+    for k in 0..batch.header.n_steps as usize {
+        b.step(k);
+    }
+    b.finish()
+}
+
+// The per-column loops index several parallel per-run arrays at once; ranges read clearer there.
+#[allow(clippy::needless_range_loop)]
+impl<'a, T: Real> Block<'a, T> {
+    /// Zero states, the plant of the block's first slot, the detection state at the initial case.
+    fn init(
+        batch: &'a Batch,
+        prep: &'a Prepared<T>,
+        runs: &'a [usize],
+        history_runs: &[usize],
+    ) -> Self {
+        let h = &batch.header;
+        let nb = runs.len();
+        let (nx, ny) = (h.n_x as usize, h.n_y as usize);
+        let nc = h.n_cases as usize;
+        let first = &batch.runs[runs[0]];
+        let p0 = &prep.plants[if first.slot == NO_SLOT {
+            0
+        } else {
+            first.slot as usize
+        }];
+        let plant = PlantNow {
+            phi: p0.a.clone(),
+            g: p0.b.clone(),
+            c: p0.c.clone(),
+            d: p0.d.clone(),
+            key: (usize::MAX, 0, 0),
+        };
+        let fast = if first.slot == NO_SLOT {
+            None
+        } else {
+            prep.structured[first.slot as usize].as_ref()
+        };
+        let use_ctrl =
+            h.has_ctrl == 1 && runs.iter().any(|&r| batch.runs[r].mode != mode::OPEN_LOOP);
+        let use_mdf = h.has_mdf == 1;
+        let ctrl: Vec<SubState<T>> = if use_ctrl {
+            prep.ctrls
+                .iter()
+                .map(|c| SubState::new(&c.sys, nb))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mdf: Vec<SubState<T>> = if use_mdf {
+            prep.mdfs
+                .iter()
+                .map(|q| SubState::new(&q.sys, nb))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let ic = h.initial_case as usize;
+        let out: Vec<RunOutput> = runs
+            .iter()
+            .map(|_| RunOutput {
+                case_at_gust: NO_CASE,
+                status: status::OK,
+                ..RunOutput::default()
+            })
+            .collect();
+        let hist: Vec<(usize, RunHistory)> = runs
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| history_runs.contains(r))
+            .map(|(c, &r)| {
+                (
+                    c,
+                    RunHistory {
+                        run: r,
+                        r: vec![Vec::new(); nc],
+                        r_e: vec![Vec::new(); nc],
+                        s: vec![Vec::new(); nc],
+                        ..Default::default()
+                    },
+                )
+            })
+            .collect();
+        Block {
+            batch,
+            prep,
+            runs,
+            first,
+            plant,
+            fast,
+            x: DMatrix::<T>::zeros(nx, nb),
+            xn: DMatrix::<T>::zeros(nx, nb),
+            y: DMatrix::<T>::zeros(ny, nb),
+            v: DMatrix::<T>::zeros(4, nb),
+            sig: DMatrix::<T>::zeros(ny + 2, nb),
+            use_ctrl,
+            use_mdf,
+            ctrl,
+            mdf,
+            evaluator: Evaluator::of_header(h),
+            switching: Switching::of_header(h),
+            r_now: vec![vec![0.0f64; nc]; nb],
+            det: vec![Detector::new(nc, ic, h.sw_x1); nb],
+            u_prev: vec![[0.0f64; 2]; nb],
+            out,
+            alive: vec![true; nb],
+            hist,
+        }
+    }
+
+    /// Step k (t = k dt): the six stages of the `cpu` module header, in order.
+    fn step(&mut self, k: usize) {
+        #[allow(clippy::cast_precision_loss)]
+        let t = k as f64 * self.batch.header.dt_s;
+        let m_now = self.set_plant(t);
+        self.gust_and_outputs(t);
+        self.controller_outputs(k);
+        self.commands_and_peaks(k, t);
+        if self.use_mdf {
+            self.evaluate_and_switch(k);
+        }
+        self.record_histories(t, m_now);
+        self.advance(k);
+    }
+
+    /// The plant of the tip mass at t (interpolated on the grid for a trajectory off the slots).
+    fn set_plant(&mut self, t: f64) -> f64 {
+        let h = &self.batch.header;
+        let grid = &self.batch.slot_mass_kg[..h.n_grid as usize];
+        let first = self.first;
+        let m_now = tip_mass_at(first, t);
+        if first.slot == NO_SLOT {
+            self.plant.set(&self.prep.plants, grid_weight(grid, m_now));
+        } else {
+            self.plant.set(
+                &self.prep.plants,
+                (first.slot as usize, first.slot as usize, 0.0),
+            );
+        }
+        m_now
+    }
+
+    /// 1. Gust samples and outputs without command feedthrough.
+    fn gust_and_outputs(&mut self, t: f64) {
+        let h = &self.batch.header;
+        let dt = h.dt_s;
+        let gust = |r: &RunParams, t: f64| {
+            one_minus_cos(t - r.t_gust_s, r.hgust_m, r.amplitude_mps, h.airspeed_mps)
+        };
+        for (c, &ri) in self.runs.iter().enumerate() {
+            let r = &self.batch.runs[ri];
+            self.v[(2, c)] = T::of(gust(r, t));
+            self.v[(3, c)] = T::of(gust(r, t + dt));
+            self.v[(0, c)] = T::zero();
+            self.v[(1, c)] = T::zero();
+        }
+        match self.fast {
+            Some(f) => {
+                mul(&mut self.y, &f.c, &self.x);
+                mul_add(&mut self.y, &f.d, &self.v);
+            }
+            None => {
+                mul(&mut self.y, &self.plant.c, &self.x);
+                mul_add(&mut self.y, &self.plant.d, &self.v);
+            }
+        }
+    }
+
+    /// 2. Controllers (outputs held between their updates).
+    fn controller_outputs(&mut self, k: usize) {
+        for (i, cs) in self.ctrl.iter_mut().enumerate() {
+            let cr = &self.prep.ctrls[i];
+            if k % cr.sys.every == 0 {
+                gather(&mut cs.inp, &self.y, &cr.inputs);
+                cs.output(&cr.sys);
+            }
+        }
+    }
+
+    /// Adds `w` times the command of controller `case` in column `c` to `u`.
+    fn ctrl_command(&self, u: &mut [f64; 2], case: usize, w: f64, c: usize) {
+        let cr = &self.prep.ctrls[case];
+        for (o, &dst) in cr.outputs.iter().enumerate() {
+            u[dst] += w * self.ctrl[case].out[(o, c)].f64();
+        }
+    }
+
+    /// The case with the largest switching index `s_i` in column `c` (the first on ties).
+    fn dominant_case(&self, c: usize) -> u32 {
+        let nc = self.batch.header.n_cases as usize;
+        let mut bi = 0;
+        for i in 1..nc {
+            if self.det[c].s[i] > self.det[c].s[bi] {
+                bi = i;
+            }
+        }
+        u32::try_from(bi).unwrap_or(NO_CASE)
+    }
+
+    /// 3. Commands per column (mode mixing, detection excitation, rate and deflection limits);
+    /// 4. command feedthrough, WRBM peaks, divergence.
+    fn commands_and_peaks(&mut self, k: usize, t: f64) {
+        let h = &self.batch.header;
+        let (ny, nc, dt) = (h.n_y as usize, h.n_cases as usize, h.dt_s);
+        for (c, &ri) in self.runs.iter().enumerate() {
+            let r = &self.batch.runs[ri];
+            let mut u = [0.0f64; 2];
+            if self.use_ctrl {
+                match r.mode {
+                    mode::MATCHED => self.ctrl_command(&mut u, r.true_case as usize, 1.0, c),
+                    mode::FIXED => self.ctrl_command(&mut u, r.fixed_case as usize, 1.0, c),
+                    mode::MMAC => {
+                        for i in 0..nc {
+                            self.ctrl_command(&mut u, i, self.det[c].s[i], c);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            if t >= r.exc_t_s {
+                u[0] += r.exc_u_ail_rad;
+            }
+            for j in 0..2 {
+                if r.rate_limit_rad_s >= 0.0 {
+                    let du = r.rate_limit_rad_s * dt;
+                    u[j] = u[j].clamp(self.u_prev[c][j] - du, self.u_prev[c][j] + du);
+                }
+                if r.defl_limit_rad >= 0.0 {
+                    u[j] = u[j].clamp(-r.defl_limit_rad, r.defl_limit_rad);
+                }
+            }
+            self.u_prev[c] = u;
+            self.v[(0, c)] = T::of(u[0]);
+            self.v[(1, c)] = T::of(u[1]);
+        }
+        let nb = self.runs.len();
+        for c in 0..nb {
+            for o in 0..ny {
+                let du =
+                    self.plant.d[(o, 0)] * self.v[(0, c)] + self.plant.d[(o, 1)] * self.v[(1, c)];
+                self.y[(o, c)] += du;
+            }
+        }
+        let wrbm = h.wrbm_row as usize;
+        for (c, &ri) in self.runs.iter().enumerate() {
+            if !self.alive[c] {
+                continue;
+            }
+            let r = &self.batch.runs[ri];
+            let bad = (0..ny).any(|o| {
+                let val = self.y[(o, c)].f64();
+                !val.is_finite() || val.abs() > h.diverge_bound
+            });
+            if bad {
+                self.alive[c] = false;
+                self.out[c].status = status::DIVERGED;
+                continue;
+            }
+            let wr = self.y[(wrbm, c)].f64();
+            let kg = r.k_gust as usize;
+            if k == kg {
+                self.out[c].wrbm_at_gust_nm = wr;
+                self.out[c].case_at_gust = match r.mode {
+                    mode::MATCHED => r.true_case,
+                    mode::FIXED => r.fixed_case,
+                    _ if nc > 0 && self.use_mdf => self.dominant_case(c),
+                    _ => NO_CASE,
+                };
+            }
+            if k >= kg {
+                let d = wr - self.out[c].wrbm_at_gust_nm;
+                self.out[c].wrbm_peak_pos_nm = self.out[c].wrbm_peak_pos_nm.max(d);
+                self.out[c].wrbm_peak_neg_nm = self.out[c].wrbm_peak_neg_nm.max(-d);
+            }
+        }
+    }
+
+    /// 5. MDFs, evaluators, switching.
+    fn evaluate_and_switch(&mut self, k: usize) {
+        let ny = self.batch.header.n_y as usize;
+        let nb = self.runs.len();
+        for c in 0..nb {
+            for o in 0..ny {
+                self.sig[(o, c)] = self.y[(o, c)];
+            }
+            self.sig[(ny, c)] = self.v[(0, c)];
+            self.sig[(ny + 1, c)] = self.v[(1, c)];
+        }
+        for (i, qs) in self.mdf.iter_mut().enumerate() {
+            let q = &self.prep.mdfs[i];
+            if k % q.sys.every == 0 {
+                gather(&mut qs.inp, &self.sig, &q.inputs);
+                qs.output(&q.sys);
+                for c in 0..nb {
+                    self.r_now[c][i] = qs.out[(0, c)].f64();
+                }
+                qs.advance(&q.sys, self.prep.flush);
+            }
+        }
+        for c in 0..nb {
+            self.det[c].step(&self.evaluator, &self.switching, &self.r_now[c]);
+        }
+    }
+
+    /// Histories of the recorded columns.
+    fn record_histories(&mut self, t: f64, m_now: f64) {
+        let nc = self.batch.header.n_cases as usize;
+        let wrbm = self.batch.header.wrbm_row as usize;
+        for (c, hh) in &mut self.hist {
+            let c = *c;
+            hh.t_s.push(t);
+            hh.wrbm_nm.push(self.y[(wrbm, c)].f64());
+            hh.u_ail_rad.push(self.v[(0, c)].f64());
+            hh.u_rud_rad.push(self.v[(1, c)].f64());
+            hh.w_gust_mps.push(self.v[(2, c)].f64());
+            hh.tip_mass_kg.push(m_now);
+            if self.use_mdf {
+                for i in 0..nc {
+                    hh.r[i].push(self.r_now[c][i]);
+                    hh.r_e[i].push(self.det[c].r_e[i]);
+                    hh.s[i].push(self.det[c].s[i]);
+                }
+            }
+        }
+    }
+
+    /// 6. State updates; a diverged column is zeroed so it stays finite.
+    fn advance(&mut self, k: usize) {
+        match self.fast {
+            Some(f) => f.advance(&mut self.xn, &self.x, &self.v),
+            None => {
+                mul(&mut self.xn, &self.plant.phi, &self.x);
+                mul_add(&mut self.xn, &self.plant.g, &self.v);
+            }
+        }
+        std::mem::swap(&mut self.x, &mut self.xn);
+        flush_tiny(&mut self.x, self.prep.flush);
+        for (i, cs) in self.ctrl.iter_mut().enumerate() {
+            let cr = &self.prep.ctrls[i];
+            if k % cr.sys.every == 0 {
+                gather(&mut cs.inp, &self.y, &cr.inputs);
+                cs.advance(&cr.sys, self.prep.flush);
+            }
+        }
+        for c in 0..self.runs.len() {
+            if !self.alive[c] {
+                self.x.column_mut(c).fill(T::zero());
+                for s in self.ctrl.iter_mut().chain(self.mdf.iter_mut()) {
+                    s.x.column_mut(c).fill(T::zero());
+                }
+            }
+        }
+    }
+
+    /// Final statuses (an unstable closed loop that did not diverge is flagged), outputs with their
+    /// run indices, histories.
+    fn finish(mut self) -> BlockResult {
+        for (c, &ri) in self.runs.iter().enumerate() {
+            if self.out[c].status == status::OK && self.batch.runs[ri].unstable == 1 {
+                self.out[c].status = status::UNSTABLE;
+            }
+        }
+        (
+            self.runs.iter().copied().zip(self.out).collect(),
+            self.hist.into_iter().map(|(_, h)| h).collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Conversion and state updates keep states out of the subnormal range (below
+    /// `f32::MIN_POSITIVE` = 1.18e-38, `f64::MIN_POSITIVE` = 2.2e-308), where x86 arithmetic takes
+    /// microcode assists.
+    #[test]
+    fn states_and_entries_below_the_flush_level_become_zero() {
+        assert_eq!(<f32 as Real>::of(1e-39), 0.0);
+        assert_eq!(<f32 as Real>::of(-3e-31), 0.0);
+        assert_eq!(<f32 as Real>::of(2e-30), 2e-30_f32);
+        assert_eq!(<f64 as Real>::of(1e-320), 0.0);
+        assert_eq!(<f64 as Real>::of(-1e-201), 0.0);
+        assert_eq!(<f64 as Real>::of(1e-199), 1e-199);
+        let sub = f32::MIN_POSITIVE / 4.0;
+        assert!(sub.is_subnormal());
+        let mut m = DMatrix::<f32>::from_column_slice(2, 3, &[sub, -5e-31, 2e-30, 1.0, -0.0, -7.5]);
+        flush_tiny(&mut m, true);
+        assert_eq!(m.as_slice(), &[0.0, 0.0, 2e-30, 1.0, 0.0, -7.5]);
+        assert!(m.iter().all(|v| !v.is_subnormal()));
+        let mut d = DMatrix::<f64>::from_column_slice(1, 3, &[1e-310, -1e-250, 1e-40]);
+        flush_tiny(&mut d, false);
+        assert_eq!(d.as_slice(), &[1e-310, -1e-250, 1e-40]);
+        flush_tiny(&mut d, true);
+        assert_eq!(d.as_slice(), &[0.0, 0.0, 1e-40]);
+    }
+
+    /// A decaying state stepped in f32 reaches exactly zero instead of lingering subnormal.
+    #[test]
+    fn a_decaying_f32_state_reaches_zero_not_subnormal() {
+        let mut x = DMatrix::<f32>::from_element(3, 2, 1.0);
+        let a = DMatrix::<f32>::from_diagonal_element(3, 3, 0.5);
+        let mut xn = x.clone();
+        for _ in 0..200 {
+            mul(&mut xn, &a, &x);
+            std::mem::swap(&mut x, &mut xn);
+            flush_tiny(&mut x, true);
+            assert!(x.iter().all(|v| !v.is_subnormal()));
+        }
+        // 0.5^200 = 6e-61: far below the flush level, so exactly zero.
+        assert!(x.iter().all(|&v| v == 0.0));
+    }
+}
