@@ -15,17 +15,13 @@ pub fn default_bundle() -> Result<Bundle, CliError> {
 /// The bundle of a sweep and the SHA-256 of its JSON text as read (the file given, or the embedded
 /// `bundles/reference.json`), so `run.json` names exactly the bytes that were used.
 pub(crate) fn load_bundle(path: &Option<PathBuf>) -> Result<(Bundle, String), CliError> {
-    let text = match path {
-        Some(p) => std::fs::read_to_string(p)
-            .map_err(|e| CliError::bad(format!("cannot read bundle {}: {e}", p.display())))?,
-        None => crate::synth::REFERENCE_BUNDLE_JSON.to_string(),
-    };
-    let b = match path {
-        Some(p) => Bundle::from_json_str(&text)
-            .map_err(|e| CliError::bad(format!("bundle {}: {e}", p.display())))?,
-        None => default_bundle()?,
-    };
-    Ok((b, Bundle::sha256_hex(&text)))
+    match path {
+        Some(p) => Bundle::load_with_sha256(p).map_err(CliError::bad),
+        None => Ok((
+            default_bundle()?,
+            Bundle::sha256_hex(crate::synth::REFERENCE_BUNDLE_JSON),
+        )),
+    }
 }
 
 /// Checks that `dir` can be created or written without creating anything: an existing directory
