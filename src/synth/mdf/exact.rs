@@ -7,7 +7,7 @@ use super::internal::{gain, internal_form, products};
 use super::prepare::{prepare_family, Family};
 use super::reduce::reduce_filter;
 use super::sampled::{grid_peak, SampledModel};
-use super::vector_filter::{vector_filter, VectorFilter};
+use super::vector_filter::{describe_near_zeros, vector_filter, VectorFilter};
 use super::{lti, Decoupling, MdfDesign, MdfError, MdfOptions, MdfSynthesis, C64, RESIDUAL_OUTPUT};
 use crate::lti::linalg::spectral_radius;
 use crate::lti::reduce::jacobi_svd;
@@ -52,21 +52,7 @@ fn inexact_reason(vf: &VectorFilter, ratio: f64, tol: f64) -> String {
              (lower prep_hsv_rel_tol)"
         );
     }
-    let zeros: Vec<String> = vf
-        .near_deflated
-        .iter()
-        .map(|(z, s, e)| {
-            format!(
-                "z = {:.6}{:+.6}i (s = {:.4}{:+.4}i rad/s, eigenvector test {e:.1e})",
-                z.re, z.im, s.re, s.im
-            )
-        })
-        .collect();
-    let kind = if vf.near_deflated.iter().any(|(z, _, _)| z.norm() >= 1.0) {
-        "unstable invariant zero(s) of the gust channel"
-    } else {
-        "invariant zero(s) of the gust channel slower than the requested decay rate (lower decay_rate_per_s)"
-    };
+    let (zeros, kind) = describe_near_zeros(&vf.near_deflated);
     format!(
         "{kind}: {} are nearly unobservable modes of (A~, C~); deflating them leaves \
          ||R_ii|| / min_j ||R_ij|| = {ratio:.2e} > exactness_tol = {tol:.1e}, and moving them would need an \

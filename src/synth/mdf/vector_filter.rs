@@ -287,20 +287,7 @@ fn deflated_modes(
         }
     }
     if !near.is_empty() {
-        let list: Vec<String> = near
-            .iter()
-            .map(|(z, s, e)| {
-                format!(
-                    "z = {:.6}{:+.6}i (s = {:.4}{:+.4}i rad/s, eigenvector test {e:.1e})",
-                    z.re, z.im, s.re, s.im
-                )
-            })
-            .collect();
-        let kind = if near.iter().any(|(z, _, _)| z.norm() >= 1.0) {
-            "unstable invariant zero(s) of the gust channel"
-        } else {
-            "invariant zero(s) of the gust channel slower than the requested decay rate (lower decay_rate_per_s)"
-        };
+        let (list, kind) = describe_near_zeros(&near);
         return Err(MdfError::UndetectableGustZero {
             model: j,
             reason: format!(
@@ -311,4 +298,23 @@ fn deflated_modes(
         });
     }
     Ok((exact_zeros, exact_vectors, near_deflated))
+}
+/// The nearly unobservable gust-channel zeros `(z, s, eigenvector test)` as text for an error
+/// message, and what kind they are (unstable, or slower than the requested decay rate).
+pub(super) fn describe_near_zeros(near: &[(C64, C64, f64)]) -> (Vec<String>, &'static str) {
+    let list: Vec<String> = near
+        .iter()
+        .map(|(z, s, e)| {
+            format!(
+                "z = {:.6}{:+.6}i (s = {:.4}{:+.4}i rad/s, eigenvector test {e:.1e})",
+                z.re, z.im, s.re, s.im
+            )
+        })
+        .collect();
+    let kind = if near.iter().any(|(z, _, _)| z.norm() >= 1.0) {
+        "unstable invariant zero(s) of the gust channel"
+    } else {
+        "invariant zero(s) of the gust channel slower than the requested decay rate (lower decay_rate_per_s)"
+    };
+    (list, kind)
 }
