@@ -1,0 +1,187 @@
+//! Full-order analysis of a physical controller on the full, denormalised plant: the closed loop,
+//! FRF peaks, low-frequency change, roll-off, damping and phugoid.
+
+use super::scales::{GUST, WRBM};
+use crate::lti::reduce::sigma_max;
+use crate::lti::{Continuous, LtiError, Mat, StateSpace};
+use crate::model::Pole;
+use crate::synth::hinfstruct::{self, Controller, GenPlant};
+use serde::Serialize;
+
+/// Full-order analysis of a controller on a plant (physical units).
+#[derive(Clone, Debug, Serialize)]
+pub struct GlaAnalysis {
+    /// Closed loop stable.
+    pub stable: bool,
+    /// Closed-loop spectral abscissa [1/s].
+    pub spectral_abscissa: f64,
+    /// Open-loop and closed-loop `d_gust -> WRBM` FRF peaks [N m per m/s].
+    pub frf_peak_ol: f64,
+    /// Closed-loop peak.
+    pub frf_peak_cl: f64,
+    /// Frequency of the closed-loop peak [rad/s].
+    pub frf_peak_cl_rad_s: f64,
+    /// `max_{w <= 1} |G_CL - G_OL| / max_w |G_OL|` for wrbm, theta, q.
+    pub lowfreq_change: Vec<(String, f64)>,
+    /// `sigma_max(K(j 300)) / max_w sigma_max(K(j w))`.
+    pub rolloff_ratio_300: f64,
+    /// Smallest damping ratio of the oscillatory closed-loop poles in (1, 20) rad/s.
+    pub min_damping_below_20: f64,
+    /// Its pole.
+    pub min_damping_pole: Option<Pole>,
+    /// Closed-loop phugoid (oscillatory pole below 1 rad/s nearest the open loop's).
+    pub phugoid_cl: Option<Pole>,
+    /// Open-loop phugoid.
+    pub phugoid_ol: Option<Pole>,
+    /// Controller poles.
+    pub controller_poles: Vec<Pole>,
+}
+
+/// Closed loop of the full plant with a physical controller: inputs `w_gust`, outputs every plant
+/// output (in plant order).
+pub fn closed_loop_full(
+    plant: &StateSpace<Continuous>,
+    k: &StateSpace<Continuous>,
+) -> Result<StateSpace<Continuous>, LtiError> {
+    let g = plant.input_index(GUST)?;
+    let ui: Vec<usize> = k
+        .outputs()
+        .iter()
+        .map(|o| plant.input_index(o))
+        .collect::<Result<_, _>>()?;
+    let yi: Vec<usize> = k
+        .inputs()
+        .iter()
+        .map(|y| plant.output_index(y))
+        .collect::<Result<_, _>>()?;
+    let (a, b, c, d) = (plant.a(), plant.b(), plant.c(), plant.d());
+    for &y in &yi {
+        for &u in &ui {
+            if d[(y, u)] != 0.0 {
+                return Err(LtiError::Precondition(format!(
+                    "plant output '{}' has feedthrough from '{}'",
+                    plant.outputs()[y],
+                    plant.inputs()[u]
+                )));
+            }
+        }
+    }
+    let ny_all = c.nrows();
+    let b1 = b.columns(g, 1).into_owned();
+    let b2 = Mat::from_fn(a.nrows(), ui.len(), |i, j| b[(i, ui[j])]);
+    let c2 = Mat::from_fn(yi.len(), a.ncols(), |i, j| c[(yi[i], j)]);
+    let d21 = Mat::from_fn(yi.len(), 1, |i, _| d[(yi[i], g)]);
+    let d11 = d.columns(g, 1).into_owned();
+    let d12 = Mat::from_fn(ny_all, ui.len(), |i, j| d[(i, ui[j])]);
+    let gp = GenPlant::new(a.clone(), b1, b2, c.clone(), c2, d11, d12, d21, None)
+        .map_err(|e| LtiError::Precondition(e.to_string()))?;
+    let ctl = Controller {
+        a: k.a().clone(),
+        b: k.b().clone(),
+        c: k.c().clone(),
+        d: k.d().clone(),
+    };
+    let cl = hinfstruct::closed_loop(&gp, &ctl)?;
+    let names: Vec<String> = plant.outputs().to_vec();
+    cl.named(&[GUST.to_string()], &names)
+}
+
+/// Full-order analysis (acceptance of issue 10).
+pub fn analyse(
+    plant: &StateSpace<Continuous>,
+    k: &StateSpace<Continuous>,
+) -> Result<GlaAnalysis, LtiError> {
+    let cl = closed_loop_full(plant, k)?;
+    let poles_cl = cl.try_poles()?;
+    let sa = poles_cl
+        .iter()
+        .map(|l| l.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let stable = sa < 0.0;
+    let grid = crate::model::log_grid(1e-3, 1e3, 1200);
+    let gi = plant.input_index(GUST)?;
+    let ol = plant.freqresp(&grid);
+    let clr = cl.freqresp(&grid);
+    let out = |n: &str| plant.output_index(n);
+    let iw = out(WRBM)?;
+    let mut frf_ol: f64 = 0.0;
+    let (mut frf_cl, mut frf_cl_w) = (0.0f64, 0.0);
+    for (i, w) in grid.iter().enumerate() {
+        frf_ol = frf_ol.max(ol[i][(iw, gi)].norm());
+        let v = clr[i][(iw, 0)].norm();
+        if v > frf_cl {
+            frf_cl = v;
+            frf_cl_w = *w;
+        }
+    }
+    let mut lowfreq_change = Vec::new();
+    for n in [WRBM, "theta", "q"] {
+        let Ok(j) = out(n) else { continue };
+        let peak = (0..grid.len())
+            .map(|i| ol[i][(j, gi)].norm())
+            .fold(0.0, f64::max);
+        let ch = (0..grid.len())
+            .filter(|&i| grid[i] <= 1.0)
+            .map(|i| (clr[i][(j, 0)] - ol[i][(j, gi)]).norm())
+            .fold(0.0, f64::max);
+        lowfreq_change.push((n.to_string(), ch / peak));
+    }
+    let kf = k.freqresp(&grid);
+    let kpeak = kf.iter().map(sigma_max).fold(0.0, f64::max);
+    let k300 = sigma_max(&k.freqresp(&[300.0])[0]);
+    let poles: Vec<Pole> = poles_cl.iter().map(|l| Pole::from_complex(*l)).collect();
+    let osc = |p: &&Pole| p.im > 1e-9 && p.zeta < 1.0;
+    let min_pole = poles
+        .iter()
+        .filter(osc)
+        .filter(|p| p.wn_rad_s > 1.0 && p.wn_rad_s < 20.0)
+        .min_by(|a, b| a.zeta.total_cmp(&b.zeta))
+        .copied();
+    let ol_poles: Vec<Pole> = plant
+        .try_poles()?
+        .iter()
+        .map(|l| Pole::from_complex(*l))
+        .collect();
+    let phug_ol = ol_poles
+        .iter()
+        .filter(osc)
+        .filter(|p| p.wn_rad_s < 1.0)
+        .min_by(|a, b| a.wn_rad_s.total_cmp(&b.wn_rad_s))
+        .copied();
+    let phug_cl = phug_ol.and_then(|po| {
+        poles
+            .iter()
+            .filter(osc)
+            .filter(|p| p.wn_rad_s < 1.0)
+            .min_by(|a, b| {
+                (a.wn_rad_s - po.wn_rad_s)
+                    .abs()
+                    .total_cmp(&(b.wn_rad_s - po.wn_rad_s).abs())
+            })
+            .copied()
+    });
+    let mut kp: Vec<Pole> = k
+        .try_poles()?
+        .iter()
+        .map(|l| Pole::from_complex(*l))
+        .collect();
+    kp.sort_by(|a, b| {
+        a.wn_rad_s
+            .total_cmp(&b.wn_rad_s)
+            .then(a.im.total_cmp(&b.im))
+    });
+    Ok(GlaAnalysis {
+        stable,
+        spectral_abscissa: sa,
+        frf_peak_ol: frf_ol,
+        frf_peak_cl: frf_cl,
+        frf_peak_cl_rad_s: frf_cl_w,
+        lowfreq_change,
+        rolloff_ratio_300: if kpeak > 0.0 { k300 / kpeak } else { 0.0 },
+        min_damping_below_20: min_pole.map_or(1.0, |p| p.zeta),
+        min_damping_pole: min_pole,
+        phugoid_cl: phug_cl,
+        phugoid_ol: phug_ol,
+        controller_poles: kp,
+    })
+}
