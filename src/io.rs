@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 /// A failed write; `path` is the file (or its temporary name) that could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
-    /// The directory cannot be created.
-    #[error("cannot create {}: {source}", path.display())]
+    /// The output directory cannot be created.
+    #[error("cannot create output directory {}: {source}", path.display())]
     CreateDir {
         /// The directory.
         path: PathBuf,

@@ -60,22 +60,9 @@ pub const ENVELOPE_COLUMNS: [&str; 11] = [
 /// Errors of the `report` module; messages name the file or directory.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    /// The output directory cannot be created.
-    #[error("cannot create output directory {}: {source}", path.display())]
-    CreateDir {
-        /// The directory.
-        path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// A result file cannot be written.
-    #[error("cannot write {}: {source}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        source: std::io::Error,
-    },
+    /// The output directory cannot be created, or a result file cannot be written (`crate::io`).
+    #[error(transparent)]
+    Write(#[from] crate::io::WriteError),
     /// A result file cannot be read.
     #[error("cannot read {}: {source}", path.display())]
     Read {

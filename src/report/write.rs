@@ -46,10 +46,5 @@ pub fn write_results(
         files.push(("histories.csv", histories_csv(histories)?));
     }
     let files: Vec<(&str, &[u8])> = files.iter().map(|(n, b)| (*n, b.as_slice())).collect();
-    crate::io::write_set_atomic(dir, &files).map_err(|e| match e {
-        crate::io::WriteError::CreateDir { path, source } => {
-            ReportError::CreateDir { path, source }
-        }
-        crate::io::WriteError::Write { path, source } => ReportError::Write { path, source },
-    })
+    Ok(crate::io::write_set_atomic(dir, &files)?)
 }
