@@ -104,16 +104,7 @@ pub fn design_model(
     let mut b1 = Mat::zeros(n2, 1);
     b1.view_mut((0, 0), (nr, 1)).copy_from(&bw);
     b1.view_mut((oref, 0), (nref, 1)).copy_from(&br);
-    for i in 0..nz {
-        let (p, v) = (ow + 2 * i, ow + 2 * i + 1);
-        a2[(p, v)] = 1.0;
-        a2[(v, p)] = -wc * wc;
-        a2[(v, v)] = -std::f64::consts::SQRT_2 * wc;
-        for j in 0..nr {
-            a2[(v, j)] = wc * wc * cz[(i, j)];
-        }
-        b1[(v, 0)] = wc * wc * dzw[(i, 0)];
-    }
+    low_pass_rows(&mut a2, &mut b1, ow, &cz, &dzw, wc);
     let mut b2 = Mat::zeros(n2, nu);
     b2.view_mut((0, 0), (nr, nu)).copy_from(&bu);
     let mut c1 = Mat::zeros(nz, n2);
@@ -189,16 +180,9 @@ fn objective2_reference(
     let mut br = Mat::zeros(nrf, 1);
     br.view_mut((0, 0), (nf, 1)).copy_from(&bf.columns(0, 1));
     let mut cr = Mat::zeros(nz, nrf);
+    low_pass_rows(&mut ar, &mut br, nf, &czf, &dzf, wc);
     for i in 0..nz {
-        let (p, v) = (nf + 2 * i, nf + 2 * i + 1);
-        ar[(p, v)] = 1.0;
-        ar[(v, p)] = -wc * wc;
-        ar[(v, v)] = -std::f64::consts::SQRT_2 * wc;
-        for j in 0..nf {
-            ar[(v, j)] = wc * wc * czf[(i, j)];
-        }
-        br[(v, 0)] = wc * wc * dzf[(i, 0)];
-        cr[(i, p)] = 1.0 / spec.objective2.fractions[i];
+        cr[(i, nf + 2 * i)] = 1.0 / spec.objective2.fractions[i];
     }
     let sys = StateSpace::new(ar, br, cr, Mat::zeros(nz, 1), Continuous)?;
     balred(&sys, spec.objective2.reference_order).map_err(|e| {
@@ -206,6 +190,23 @@ fn objective2_reference(
             "reduction of the objective-2 reference failed: {e}"
         ))
     })
+}
+
+/// Objective 2's weight W2 on each output row i of `cz x + dzw w` (the plant's first
+/// `cz.ncols()` states): a second-order Butterworth low-pass with corner `wc`,
+/// `p' = v`, `v' = -wc^2 p - sqrt(2) wc v + wc^2 (cz x + dzw w)`, its states (p, v) at rows
+/// `offset + 2 i`, `offset + 2 i + 1` of `a` and `b`.
+fn low_pass_rows(a: &mut Mat, b: &mut Mat, offset: usize, cz: &Mat, dzw: &Mat, wc: f64) {
+    for i in 0..cz.nrows() {
+        let (p, v) = (offset + 2 * i, offset + 2 * i + 1);
+        a[(p, v)] = 1.0;
+        a[(v, p)] = -wc * wc;
+        a[(v, v)] = -std::f64::consts::SQRT_2 * wc;
+        for j in 0..cz.ncols() {
+            a[(v, j)] = wc * wc * cz[(i, j)];
+        }
+        b[(v, 0)] = wc * wc * dzw[(i, 0)];
+    }
 }
 
 /// Objectives 1 and 2 stacked into one plant, `z = [s_1 z_1; z_2]`, on channel 2's realisation
