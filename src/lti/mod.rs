@@ -15,7 +15,8 @@ pub mod schur;
 mod ss;
 pub mod weighted;
 
-pub use ss::{block_diag, connect, Continuous, Discrete, StateSpace, TimeDomain};
+pub use ss::interconnect::{block_diag, connect};
+pub use ss::{Continuous, Discrete, StateSpace, TimeDomain};
 
 /// Dense real matrix used throughout.
 pub type Mat = nalgebra::DMatrix<f64>;
