@@ -188,51 +188,24 @@ fn index_of(names: &[String], n: &str) -> Option<usize> {
     names.iter().position(|x| x == n)
 }
 
-/// Builds the batch for `runs` on `bundle`. Validates what the engine needs (signals, rates, stability
-/// of the discretised plants, algebraic loops) and flags unstable constant-mass closed loops.
-#[allow(clippy::too_many_lines)]
-pub fn build_batch(
-    bundle: &Bundle,
+/// Plant slots of a batch: the grid points, then each constant off-grid mass of `runs`
+/// (interpolated once here); ramps get `NO_SLOT`.
+struct Slots {
+    /// Tip mass of every slot [kg] (the grid first).
+    mass: Vec<f64>,
+    /// Interpolated plants of the off-grid slots.
+    mats: Vec<DiscretePlant>,
+    /// Slot of every run.
+    of_run: Vec<u32>,
+}
+
+fn plant_slots(
     runs: &[RunSpec],
-    sim: &SimSettings,
-) -> Result<Batch, EngineError> {
-    let dt = sim.dt_s;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(EngineError::Run(format!("dt must be positive, got {dt} s")));
-    }
-    if !(sim.duration_s.is_finite() && sim.duration_s > sim.t_gust_s) {
-        return Err(EngineError::Run(format!(
-            "duration {} s must exceed the gust start {} s",
-            sim.duration_s, sim.t_gust_s
-        )));
-    }
-    if bundle.mass_grid.is_empty() {
-        return Err(EngineError::Run("bundle has an empty mass grid".into()));
-    }
-    let mut b = Builder {
-        data: Vec::new(),
-        route: Vec::new(),
-    };
-    let grid_kg: Vec<f64> = bundle.mass_grid.iter().map(|g| g.tip_mass_kg).collect();
+    grid_kg: &[f64],
+    disc: &[DiscretePlant],
+) -> Result<Slots, EngineError> {
     let (lo, hi) = (grid_kg[0], grid_kg[grid_kg.len() - 1]);
-    let mut disc = Vec::with_capacity(grid_kg.len());
-    for (i, g) in bundle.mass_grid.iter().enumerate() {
-        disc.push(discretise_plant(
-            &g.plant,
-            dt,
-            &format!("mass_grid[{i}] ({} kg)", g.tip_mass_kg),
-        )?);
-    }
-    let ref_plant = &bundle.mass_grid[0].plant;
-    let outputs: Vec<String> = ref_plant.outputs().to_vec();
-    let ny = outputs.len();
-    let nx = ref_plant.n_states();
-    let wrbm_row = index_of(&outputs, WRBM).ok_or_else(|| EngineError::System {
-        system: "mass_grid[0]".into(),
-        reason: "no output named 'wrbm'".into(),
-    })?;
-    // Plant slots: grid points, then constant off-grid masses (interpolated once here).
-    let mut slot_mass = grid_kg.clone();
+    let mut slot_mass = grid_kg.to_vec();
     let mut slot_mats: Vec<DiscretePlant> = Vec::new();
     let mut run_slot = Vec::with_capacity(runs.len());
     for r in runs {
@@ -253,7 +226,7 @@ pub fn build_batch(
             run_slot.push(u32_of(j, "slot")?);
             continue;
         }
-        let (i, j, theta) = crate::trajectory::grid_weight(&grid_kg, kg);
+        let (i, j, theta) = crate::trajectory::grid_weight(grid_kg, kg);
         let lerp = |a: &Mat, b2: &Mat| a * (1.0 - theta) + b2 * theta;
         slot_mats.push(DiscretePlant {
             phi: lerp(&disc[i].phi, &disc[j].phi),
@@ -264,11 +237,35 @@ pub fn build_batch(
         slot_mass.push(kg);
         run_slot.push(u32_of(slot_mass.len() - 1, "slot")?);
     }
-    let mut plants = Vec::new();
-    for p in disc.iter().chain(slot_mats.iter()) {
-        plants.push(b.sys(&p.phi, &p.g, &p.c, &p.d, 1)?);
-    }
-    // MDFs and controllers: one per case, all or none.
+    Ok(Slots {
+        mass: slot_mass,
+        mats: slot_mats,
+        of_run: run_slot,
+    })
+}
+
+/// The MDFs and controllers of the design cases (one per case, all or none), discretised at `dt`
+/// and routed to the plant's signals.
+struct CaseSystems {
+    has_mdf: bool,
+    has_ctrl: bool,
+    mdfs: Vec<RoutedSys>,
+    ctrls: Vec<RoutedSys>,
+    /// The discretised controllers and their update periods [steps].
+    ctrl_disc: Vec<(StateSpace<Discrete>, usize)>,
+    max_q: usize,
+    max_k: usize,
+}
+
+fn case_systems(
+    bundle: &Bundle,
+    b: &mut Builder,
+    dt: f64,
+    outputs: &[String],
+    wrbm_row: usize,
+    disc: &[DiscretePlant],
+) -> Result<CaseSystems, EngineError> {
+    let ny = outputs.len();
     let nc = bundle.cases.len();
     let has_mdf = nc > 0 && bundle.cases.iter().all(|c| c.mdf.is_some());
     let has_ctrl = nc > 0 && bundle.cases.iter().all(|c| c.controller.is_some());
@@ -288,7 +285,7 @@ pub fn build_batch(
             }
             let mut idx = Vec::new();
             for s in q.inputs() {
-                let k = index_of(&outputs, s)
+                let k = index_of(outputs, s)
                     .filter(|&k| k != wrbm_row)
                     .or_else(|| index_of(&COMMANDS.map(String::from), s).map(|c| ny + c))
                     .ok_or_else(|| EngineError::System {
@@ -313,7 +310,7 @@ pub fn build_batch(
             let (k, every) = discrete_sub(case.controller.as_ref().expect("checked"), dt, &name)?;
             let mut idx = Vec::new();
             for s in k.inputs() {
-                let j = index_of(&outputs, s)
+                let j = index_of(outputs, s)
                     .filter(|&j| j != wrbm_row)
                     .ok_or_else(|| EngineError::System {
                         system: name.clone(),
@@ -360,28 +357,34 @@ pub fn build_batch(
             ctrl_disc.push((k, every));
         }
     }
-    // Evaluator (Eq. 19-20) and switching low-pass (Eq. 21), exact at dt.
-    let ev = Evaluator::exact(&bundle.evaluator, dt);
-    let sw = &bundle.switching;
-    let lp = Switching::exact(sw, dt);
-    let x1 = lp
-        .x1
-        .ok_or_else(|| EngineError::Run("switching low-pass has a pole at z = 1".into()))?;
-    if nc > 0 && sw.initial_case >= nc {
-        return Err(EngineError::Run(format!(
-            "switching initial case {} does not exist",
-            sw.initial_case + 1
-        )));
-    }
-    // Runs.
-    let k_gust = (sim.t_gust_s / dt).round();
-    let n_steps = (sim.duration_s / dt).round() + 1.0;
-    if n_steps > f64::from(u32::MAX) {
-        return Err(EngineError::Run("too many steps".into()));
-    }
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let (k_gust, n_steps) = (k_gust as u32, n_steps as u32);
-    let t_gust = f64::from(k_gust) * dt;
+    Ok(CaseSystems {
+        has_mdf,
+        has_ctrl,
+        mdfs,
+        ctrls,
+        ctrl_disc,
+        max_q,
+        max_k,
+    })
+}
+
+/// The engine's parameters of every run: mode checks against the bundle, the true case at the
+/// gust, and the instability flag of constant-mass closed loops of single-rate modes.
+#[allow(clippy::too_many_arguments)]
+fn run_params(
+    bundle: &Bundle,
+    runs: &[RunSpec],
+    sim: &SimSettings,
+    slots: &Slots,
+    disc: &[DiscretePlant],
+    cs: &CaseSystems,
+    route: &[u32],
+    (k_gust, t_gust): (u32, f64),
+) -> Result<Vec<RunParams>, EngineError> {
+    let nc = bundle.cases.len();
+    let (has_ctrl, has_mdf) = (cs.has_ctrl, cs.has_mdf);
+    let (run_slot, slot_mats) = (&slots.of_run, &slots.mats);
+    let (ctrl_disc, ctrls) = (&cs.ctrl_disc, &cs.ctrls);
     let case_kg: Vec<f64> = bundle.cases.iter().map(|c| c.tip_mass_kg).collect();
     let mut cl_cache: Vec<((u32, usize), bool)> = Vec::new();
     let mut params = Vec::with_capacity(runs.len());
@@ -404,11 +407,12 @@ pub fn build_batch(
             )));
         }
         let m_gust = r.mass.at(t_gust);
-        let true_case = case_kg
-            .iter()
-            .enumerate()
-            .min_by(|a, b2| (a.1 - m_gust).abs().total_cmp(&(b2.1 - m_gust).abs()))
-            .map_or(NO_CASE, |(i, _)| i as u32);
+        // The design case nearest the tip mass at the gust (`matched`; the first on a tie).
+        let true_case = if case_kg.is_empty() {
+            NO_CASE
+        } else {
+            u32_of(crate::trajectory::nearest_case(m_gust, &case_kg), "true case")?
+        };
         // Flag unstable constant-mass closed loops of single-rate, non-switching modes.
         let slot = run_slot[ri];
         let mut unstable = 0;
@@ -428,7 +432,7 @@ pub fn build_batch(
                     &slot_mats[slot as usize - disc.len()]
                 };
                 let (k, every) = &ctrl_disc[ci];
-                let f = *every == 1 && closed_loop_radius(p, k, &ctrls[ci], &b.route) > 1.0 + 1e-9;
+                let f = *every == 1 && closed_loop_radius(p, k, &ctrls[ci], route) > 1.0 + 1e-9;
                 cl_cache.push((key, f));
                 f
             };
@@ -458,6 +462,93 @@ pub fn build_batch(
             unstable,
         });
     }
+    Ok(params)
+}
+
+/// Builds the batch for `runs` on `bundle`. Validates what the engine needs (signals, rates, stability
+/// of the discretised plants, algebraic loops) and flags unstable constant-mass closed loops.
+pub fn build_batch(
+    bundle: &Bundle,
+    runs: &[RunSpec],
+    sim: &SimSettings,
+) -> Result<Batch, EngineError> {
+    let dt = sim.dt_s;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(EngineError::Run(format!("dt must be positive, got {dt} s")));
+    }
+    if !(sim.duration_s.is_finite() && sim.duration_s > sim.t_gust_s) {
+        return Err(EngineError::Run(format!(
+            "duration {} s must exceed the gust start {} s",
+            sim.duration_s, sim.t_gust_s
+        )));
+    }
+    if bundle.mass_grid.is_empty() {
+        return Err(EngineError::Run("bundle has an empty mass grid".into()));
+    }
+    let mut b = Builder {
+        data: Vec::new(),
+        route: Vec::new(),
+    };
+    let grid_kg: Vec<f64> = bundle.mass_grid.iter().map(|g| g.tip_mass_kg).collect();
+    let mut disc = Vec::with_capacity(grid_kg.len());
+    for (i, g) in bundle.mass_grid.iter().enumerate() {
+        disc.push(discretise_plant(
+            &g.plant,
+            dt,
+            &format!("mass_grid[{i}] ({} kg)", g.tip_mass_kg),
+        )?);
+    }
+    let ref_plant = &bundle.mass_grid[0].plant;
+    let outputs: Vec<String> = ref_plant.outputs().to_vec();
+    let ny = outputs.len();
+    let nx = ref_plant.n_states();
+    let wrbm_row = index_of(&outputs, WRBM).ok_or_else(|| EngineError::System {
+        system: "mass_grid[0]".into(),
+        reason: "no output named 'wrbm'".into(),
+    })?;
+    // Plant slots: grid points, then constant off-grid masses (interpolated once here).
+    let slots = plant_slots(runs, &grid_kg, &disc)?;
+    let mut plants = Vec::new();
+    for p in disc.iter().chain(slots.mats.iter()) {
+        plants.push(b.sys(&p.phi, &p.g, &p.c, &p.d, 1)?);
+    }
+    // MDFs and controllers: one per case, all or none.
+    let nc = bundle.cases.len();
+    let cs = case_systems(bundle, &mut b, dt, &outputs, wrbm_row, &disc)?;
+    let (has_mdf, has_ctrl, max_q, max_k) = (cs.has_mdf, cs.has_ctrl, cs.max_q, cs.max_k);
+    // Evaluator (Eq. 19-20) and switching low-pass (Eq. 21), exact at dt.
+    let ev = Evaluator::exact(&bundle.evaluator, dt);
+    let sw = &bundle.switching;
+    let lp = Switching::exact(sw, dt);
+    let x1 = lp
+        .x1
+        .ok_or_else(|| EngineError::Run("switching low-pass has a pole at z = 1".into()))?;
+    if nc > 0 && sw.initial_case >= nc {
+        return Err(EngineError::Run(format!(
+            "switching initial case {} does not exist",
+            sw.initial_case + 1
+        )));
+    }
+    // Runs.
+    let k_gust = (sim.t_gust_s / dt).round();
+    let n_steps = (sim.duration_s / dt).round() + 1.0;
+    if n_steps > f64::from(u32::MAX) {
+        return Err(EngineError::Run("too many steps".into()));
+    }
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let (k_gust, n_steps) = (k_gust as u32, n_steps as u32);
+    let t_gust = f64::from(k_gust) * dt;
+    let params = run_params(
+        bundle,
+        runs,
+        sim,
+        &slots,
+        &disc,
+        &cs,
+        &b.route,
+        (k_gust, t_gust),
+    )?;
+    let slot_mass = slots.mass;
     let header = BatchHeader {
         dt_s: dt,
         airspeed_mps: bundle.airspeed_mps,
@@ -491,8 +582,8 @@ pub fn build_batch(
         route: b.route,
         slot_mass_kg: slot_mass,
         plants,
-        mdfs,
-        ctrls,
+        mdfs: cs.mdfs,
+        ctrls: cs.ctrls,
         runs: params,
     })
 }
