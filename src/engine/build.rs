@@ -411,7 +411,10 @@ fn run_params(
         let true_case = if case_kg.is_empty() {
             NO_CASE
         } else {
-            u32_of(crate::trajectory::nearest_case(m_gust, &case_kg), "true case")?
+            u32_of(
+                crate::trajectory::nearest_case(m_gust, &case_kg),
+                "true case",
+            )?
         };
         // Flag unstable constant-mass closed loops of single-rate, non-switching modes.
         let slot = run_slot[ri];

@@ -17,6 +17,17 @@ pub struct WeightedError {
     pub source: LtiError,
 }
 
+/// The Smith doubling of `context` did not converge (64 doublings).
+fn not_converged(context: &'static str) -> WeightedError {
+    WeightedError {
+        context,
+        source: LtiError::NotConverged {
+            what: "Smith doubling",
+            iterations: 64,
+        },
+    }
+}
+
 /// Projections of an input-weighted balanced truncation (Enns 1984) of `q` with input weight `v`:
 /// `(Tl, Tr, sigma)` with the weighted Hankel singular values `sigma`, descending. Falls back to
 /// the unweighted Gramian when the weight is unstable.
@@ -31,25 +42,11 @@ pub fn weighted_balancing(
     let nv = cascade.n_states() - nq;
     let pc = match stein_doubling(cascade.a(), &(cascade.b() * cascade.b().transpose())) {
         Some(p) => p.view((nv, nv), (nq, nq)).into_owned(),
-        None => {
-            stein_doubling(q.a(), &(q.b() * q.b().transpose())).ok_or_else(|| WeightedError {
-                context: "controllability Gramian of the filter",
-                source: LtiError::NotConverged {
-                    what: "Smith doubling",
-                    iterations: 64,
-                },
-            })?
-        }
+        None => stein_doubling(q.a(), &(q.b() * q.b().transpose()))
+            .ok_or(not_converged("controllability Gramian of the filter"))?,
     };
-    let wo = stein_doubling(&q.a().transpose(), &(q.c().transpose() * q.c())).ok_or_else(|| {
-        WeightedError {
-            context: "observability Gramian of the filter",
-            source: LtiError::NotConverged {
-                what: "Smith doubling",
-                iterations: 64,
-            },
-        }
-    })?;
+    let wo = stein_doubling(&q.a().transpose(), &(q.c().transpose() * q.c()))
+        .ok_or(not_converged("observability Gramian of the filter"))?;
     let lc = psd_factor(&pc);
     let lo = psd_factor(&wo);
     let (u, s, vv) = jacobi_svd(&(lo.transpose() * &lc));
