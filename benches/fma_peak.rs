@@ -83,8 +83,11 @@ mod x86 {
         8
     );
 
-    /// `(lanes, f64 loop, f32 loop)` for this CPU, or `None` without AVX2 + FMA.
-    pub fn pick() -> Option<(usize, fn(f64, f64) -> f64, fn(f32, f32) -> f32)> {
+    /// `(f64 lanes, f64 loop, f32 loop)` of one core.
+    pub type Loops = (usize, fn(f64, f64) -> f64, fn(f32, f32) -> f32);
+
+    /// The FMA loops for this CPU, or `None` without AVX2 + FMA.
+    pub fn pick() -> Option<Loops> {
         if is_x86_feature_detected!("avx512f") {
             Some((
                 8,

@@ -326,7 +326,7 @@ impl<'a, T: Real> Block<'a, T> {
     fn controller_outputs(&mut self, k: usize) {
         for (i, cs) in self.ctrl.iter_mut().enumerate() {
             let cr = &self.prep.ctrls[i];
-            if k % cr.sys.every == 0 {
+            if k.is_multiple_of(cr.sys.every) {
                 gather(&mut cs.inp, &self.y, &cr.inputs);
                 cs.output(&cr.sys);
             }
@@ -444,7 +444,7 @@ impl<'a, T: Real> Block<'a, T> {
         }
         for (i, qs) in self.mdf.iter_mut().enumerate() {
             let q = &self.prep.mdfs[i];
-            if k % q.sys.every == 0 {
+            if k.is_multiple_of(q.sys.every) {
                 gather(&mut qs.inp, &self.sig, &q.inputs);
                 qs.output(&q.sys);
                 for c in 0..nb {
@@ -493,7 +493,7 @@ impl<'a, T: Real> Block<'a, T> {
         flush_tiny(&mut self.x, self.prep.flush);
         for (i, cs) in self.ctrl.iter_mut().enumerate() {
             let cr = &self.prep.ctrls[i];
-            if k % cr.sys.every == 0 {
+            if k.is_multiple_of(cr.sys.every) {
                 gather(&mut cs.inp, &self.y, &cr.inputs);
                 cs.advance(&cr.sys, self.prep.flush);
             }

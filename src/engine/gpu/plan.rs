@@ -64,13 +64,13 @@ pub(super) fn columns(runs: &[RunParams], kernel: GpuKernel) -> Vec<Option<usize
             cols.push(Some(i));
             continue;
         }
-        while cols.len() % TILE as usize != 0 {
+        while !cols.len().is_multiple_of(TILE as usize) {
             cols.push(None);
         }
         tile_start = cols.len();
         cols.push(Some(i));
     }
-    while cols.len() % TILE as usize != 0 {
+    while !cols.len().is_multiple_of(TILE as usize) {
         cols.push(None);
     }
     cols

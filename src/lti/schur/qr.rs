@@ -189,13 +189,13 @@ fn shifts(h: &Mat, kdefl: usize, l: usize, i: usize) -> (f64, f64, f64, f64) {
     const DAT2: f64 = -0.4375;
     const KEXSH: usize = 10;
     let (mut h11, mut h12, mut h21, mut h22);
-    if kdefl % (2 * KEXSH) == 0 {
+    if kdefl.is_multiple_of(2 * KEXSH) {
         let s = h[(i, i - 1)].abs() + h[(i - 1, i - 2)].abs();
         h11 = DAT1 * s + h[(i, i)];
         h12 = DAT2 * s;
         h21 = s;
         h22 = h11;
-    } else if kdefl % KEXSH == 0 {
+    } else if kdefl.is_multiple_of(KEXSH) {
         let s = h[(l + 1, l)].abs() + h[(l + 2, l + 1)].abs();
         h11 = DAT1 * s + h[(l, l)];
         h12 = DAT2 * s;
