@@ -1,0 +1,210 @@
+//! Engine behaviours on every backend available, through the one entry point the CLI uses
+//! (`engine::run_backend`): the CPU in f64 and f32, and the GPU when an adapter exists (CI runs it on
+//! Mesa's software Vulkan driver with `GUSTSWEEP_REQUIRE_GPU=1`, which turns a missing adapter into
+//! a failure). Each behaviour is stated once and checked on each backend, on the reference bundle:
+//! - MMAC with output-error MDFs hands over to the true case before the gust;
+//! - a destabilising controller is flagged and the rest of the batch is untouched;
+//! - an off-grid mass lies between its grid neighbours;
+//! - the static wing-tip feedback reduces the peak WRBM on every design case.
+//!
+//! (tests/engine.rs holds the CPU-only known answers, tests/gpu.rs the GPU-vs-CPU agreement on
+//! synthetic families and the GPU's chunking and kernels.)
+
+use gustsweep::bundle::{Bundle, System};
+use gustsweep::engine::batch::{mode, status, Batch, RunOutput};
+use gustsweep::engine::{
+    build_batch, run_backend, select_backend, Backend, BackendChoice, CpuBackend, MassSpec,
+    Precision, RunSpec, SimSettings,
+};
+use gustsweep::lti::{Continuous, Mat, StateSpace};
+use std::sync::atomic::AtomicUsize;
+use std::sync::OnceLock;
+
+fn reference() -> &'static Bundle {
+    static B: OnceLock<Bundle> = OnceLock::new();
+    B.get_or_init(|| gustsweep::synth::reference_bundle().expect("reference bundle"))
+}
+
+/// The backends of this machine: (name, backend, precision).
+fn backends() -> Vec<(&'static str, Backend, Precision)> {
+    let mut v = vec![
+        ("cpu f64", Backend::Cpu, Precision::F64),
+        ("cpu f32", Backend::Cpu, Precision::F32),
+    ];
+    match select_backend(BackendChoice::Gpu, true) {
+        Ok(g) => v.push(("gpu", g, Precision::F32)),
+        Err(e) => {
+            if std::env::var("GUSTSWEEP_REQUIRE_GPU").is_ok_and(|x| x == "1") {
+                panic!("GUSTSWEEP_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}");
+            }
+            eprintln!("GPU backend not checked: {e}");
+        }
+    }
+    v
+}
+
+/// Runs `batch` on every backend; `check` gets the backend's name and outputs.
+fn on_every_backend(batch: &Batch, check: impl Fn(&str, &[RunOutput])) {
+    let cpu = CpuBackend::default();
+    for (name, backend, precision) in backends() {
+        let done = AtomicUsize::new(0);
+        let (out, _, _) = run_backend(&backend, &cpu, batch, precision, &[], &done)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        check(name, &out);
+    }
+}
+
+fn sim(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
+    SimSettings {
+        dt_s: dt,
+        duration_s: duration,
+        t_gust_s: t_gust,
+        exc_u_ail_rad: 0.0,
+        exc_t_s: 0.0,
+        defl_limit_rad: None,
+        rate_limit_rad_s: None,
+    }
+}
+
+fn run(h: f64, kg: f64, m: u32) -> RunSpec {
+    RunSpec {
+        hgust_m: h,
+        amplitude_mps: 1.0,
+        mass: MassSpec::constant(kg),
+        mode: m,
+        fixed_case: 0,
+    }
+}
+
+fn peak(o: &RunOutput) -> f64 {
+    o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm)
+}
+
+/// Output-error MDFs (r = az_wtl measured − az_wtl of the case's model, zero for the true case):
+/// after a 1° aileron step at 1 s the switching must have moved to the true case by the gust at
+/// 6 s, on every backend (paper §III: the MDF of the true case has the smallest evaluated residual).
+#[test]
+fn mmac_hands_over_to_the_true_case_on_every_backend() {
+    let mut b = reference().clone();
+    for c in &mut b.cases {
+        let g = c
+            .plant
+            .select_inputs(&["u_ail", "u_rud"])
+            .unwrap()
+            .select_outputs(&["az_wtl"])
+            .unwrap();
+        let (a, bb, cc, dd) = g.into_matrices();
+        let n = a.nrows();
+        let mut bq = Mat::zeros(n, 3);
+        bq.columns_mut(1, 2).copy_from(&bb);
+        let mut dq = Mat::zeros(1, 3);
+        dq[(0, 0)] = 1.0;
+        dq[(0, 1)] = -dd[(0, 0)];
+        dq[(0, 2)] = -dd[(0, 1)];
+        let q = StateSpace::with_names(
+            a,
+            bq,
+            -cc,
+            dq,
+            Continuous,
+            &["az_wtl", "u_ail", "u_rud"],
+            &["r"],
+        )
+        .unwrap();
+        c.mdf = Some(System::Continuous(q));
+    }
+    let settings = SimSettings {
+        exc_u_ail_rad: 1f64.to_radians(),
+        exc_t_s: 1.0,
+        ..sim(2e-3, 7.0, 6.0)
+    };
+    let runs: Vec<RunSpec> = b
+        .cases
+        .iter()
+        .map(|c| run(8.0, c.tip_mass_kg, mode::MMAC))
+        .collect();
+    let batch = build_batch(&b, &runs, &settings).unwrap();
+    on_every_backend(&batch, |name, out| {
+        for (i, o) in out.iter().enumerate() {
+            assert_eq!(o.status, status::OK, "{name}");
+            assert_eq!(
+                o.case_at_gust as usize,
+                i,
+                "{name}: case {} detected as {}",
+                i + 1,
+                o.case_at_gust + 1
+            );
+        }
+    });
+}
+
+/// Ten times the static gain destabilises the 450 g wing (NOTE.md §1.10): that run is flagged
+/// (diverged or unstable), the open-loop runs beside it keep their status and a real peak.
+#[test]
+fn a_destabilising_controller_is_flagged_on_every_backend() {
+    let mut b = reference().clone();
+    let hot = gustsweep::synth::static_az_feedback(-0.05).unwrap();
+    for c in &mut b.cases {
+        c.controller = Some(System::Continuous(hot.clone()));
+    }
+    let runs = [
+        run(8.0, 0.45, mode::MATCHED),
+        run(8.0, 0.45, mode::OPEN_LOOP),
+        run(8.0, 0.15, mode::OPEN_LOOP),
+    ];
+    let batch = build_batch(&b, &runs, &sim(2e-3, 20.0, 0.5)).unwrap();
+    on_every_backend(&batch, |name, out| {
+        assert!(
+            matches!(out[0].status, status::DIVERGED | status::UNSTABLE),
+            "{name}: status {}",
+            out[0].status
+        );
+        assert_eq!(out[1].status, status::OK, "{name}");
+        assert_eq!(out[2].status, status::OK, "{name}");
+        assert!(peak(&out[1]) > 100.0, "{name}: {}", peak(&out[1]));
+    });
+}
+
+/// An off-grid constant mass (0.3375 kg, between the 0.30 and 0.375 kg grid plants) has its peak
+/// between the neighbours' peaks, on every backend.
+#[test]
+fn off_grid_masses_lie_between_their_neighbours_on_every_backend() {
+    let runs = [
+        run(8.0, 0.30, mode::OPEN_LOOP),
+        run(8.0, 0.3375, mode::OPEN_LOOP),
+        run(8.0, 0.375, mode::OPEN_LOOP),
+    ];
+    let batch = build_batch(reference(), &runs, &sim(2e-3, 2.0, 0.0)).unwrap();
+    on_every_backend(&batch, |name, out| {
+        let (p0, pm, p1) = (peak(&out[0]), peak(&out[1]), peak(&out[2]));
+        let tol = 1e-5 * p0.max(p1);
+        assert!(
+            pm >= p0.min(p1) - tol && pm <= p0.max(p1) + tol,
+            "{name}: {p0} {pm} {p1}"
+        );
+    });
+}
+
+/// The static wing-tip acceleration feedback u_ail = -0.005 a_z,wtl (NOTE.md §1.10) cuts the
+/// H = 8 m peak on every design case, by 10 % or more, on every backend.
+#[test]
+fn static_feedback_reduces_the_peak_on_every_backend() {
+    let mut b = reference().clone();
+    let k = gustsweep::synth::static_az_feedback(-0.005).unwrap();
+    for c in &mut b.cases {
+        c.controller = Some(System::Continuous(k.clone()));
+        c.mdf = None;
+    }
+    let mut runs = Vec::new();
+    for kg in [0.45, 0.30, 0.15] {
+        runs.push(run(8.0, kg, mode::OPEN_LOOP));
+        runs.push(run(8.0, kg, mode::MATCHED));
+    }
+    let batch = build_batch(&b, &runs, &sim(2e-3, 2.0, 0.0)).unwrap();
+    on_every_backend(&batch, |name, out| {
+        for pair in out.chunks(2) {
+            let (ol, cl) = (peak(&pair[0]), peak(&pair[1]));
+            assert!(cl < 0.9 * ol, "{name}: closed loop {cl} vs open loop {ol}");
+        }
+    });
+}
