@@ -245,6 +245,46 @@ fn shards_merge_to_the_unsharded_envelope() {
     }
 }
 
+/// `sweep merge --check` (issue 15): the missing shard numbers on stdout and exit 1, a crashed
+/// task's directory (no run.json) counted as missing, exit 0 once complete, and a shard of a
+/// different run (f32 beside f64) refused with exit 2 naming the field; nothing is written.
+#[test]
+fn merge_check_lists_missing_shards_for_resubmission() {
+    let dir = tempfile::tempdir().unwrap();
+    let shard = |k: usize, extra: &[&str]| -> PathBuf {
+        let d = dir.path().join(format!("shard-{k}"));
+        let s = format!("{k}/3");
+        let mut a = SMALL.to_vec();
+        a.extend(["--shard", &s, "--out", d.to_str().unwrap()]);
+        a.extend(extra);
+        let o = sweep(&a, dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        d
+    };
+    let (d1, d3) = (shard(1, &[]), shard(3, &[]));
+    let crashed = dir.path().join("shard-2");
+    std::fs::create_dir_all(&crashed).unwrap();
+    let check = |dirs: &[&PathBuf]| {
+        let mut a = vec!["merge", "--check", "--out", "never"];
+        a.extend(dirs.iter().map(|d| d.to_str().unwrap()));
+        sweep(&a, dir.path())
+    };
+    let o = check(&[&d1, &crashed, &d3]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout), "2\n");
+    assert!(stderr(&o).contains("2/3"), "{}", stderr(&o));
+    let d2 = shard(2, &[]);
+    let o = check(&[&d1, &d2, &d3]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+    std::fs::remove_dir_all(&d2).unwrap();
+    let d2 = shard(2, &["--precision", "f32"]);
+    let o = check(&[&d1, &d2, &d3]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("precision"), "{}", stderr(&o));
+    assert!(!dir.path().join("never").exists());
+}
+
 #[test]
 fn bad_inputs_give_one_line_exit_2_and_no_files() {
     let dir = tempfile::tempdir().unwrap();

@@ -142,38 +142,49 @@ fn check_same_modes(dirs: &[PathBuf], all: &[(ScenarioRow, usize)]) -> Result<()
     Ok(())
 }
 
+/// The shards a set of directories holds: `N` and the `K` seen, each once; `None` when none of
+/// them is a shard. Refused: a mix of shards and whole runs, shards of different `N`, a `K` twice.
+fn shard_census(
+    dirs: &[PathBuf],
+    infos: &[RunInfo],
+) -> Result<Option<(usize, BTreeSet<usize>)>, ReportError> {
+    let shards: Vec<Option<&String>> = infos.iter().map(|i| i.shard.as_ref()).collect();
+    if !shards.iter().any(Option::is_some) {
+        return Ok(None);
+    }
+    let mut n_all = None;
+    let mut seen: BTreeSet<usize> = BTreeSet::new();
+    for (d, s) in shards.iter().enumerate() {
+        let s = s.ok_or_else(|| {
+            ReportError::Merge(format!(
+                "{} is not a shard but other directories are",
+                dirs[d].display()
+            ))
+        })?;
+        let sh = crate::scenario::parse_shard(s).map_err(|e| ReportError::Parse {
+            path: dirs[d].join("run.json"),
+            message: e.to_string(),
+        })?;
+        if *n_all.get_or_insert(sh.n) != sh.n {
+            return Err(ReportError::Merge(format!(
+                "{} is shard {s} but others are out of {}",
+                dirs[d].display(),
+                n_all.unwrap_or(0)
+            )));
+        }
+        if !seen.insert(sh.k) {
+            return Err(ReportError::Merge(format!(
+                "shard {s} is given twice ({})",
+                dirs[d].display()
+            )));
+        }
+    }
+    Ok(Some((n_all.unwrap_or(0), seen)))
+}
+
 /// Shard bookkeeping: all directories are shards of one `N`, none twice, none missing.
 fn check_shards(dirs: &[PathBuf], infos: &[RunInfo]) -> Result<(), ReportError> {
-    let shards: Vec<Option<&String>> = infos.iter().map(|i| i.shard.as_ref()).collect();
-    if shards.iter().any(Option::is_some) {
-        let mut n_all = None;
-        let mut seen: BTreeSet<usize> = BTreeSet::new();
-        for (d, s) in shards.iter().enumerate() {
-            let s = s.ok_or_else(|| {
-                ReportError::Merge(format!(
-                    "{} is not a shard but other directories are",
-                    dirs[d].display()
-                ))
-            })?;
-            let sh = crate::scenario::parse_shard(s).map_err(|e| ReportError::Parse {
-                path: dirs[d].join("run.json"),
-                message: e.to_string(),
-            })?;
-            if *n_all.get_or_insert(sh.n) != sh.n {
-                return Err(ReportError::Merge(format!(
-                    "{} is shard {s} but others are out of {}",
-                    dirs[d].display(),
-                    n_all.unwrap_or(0)
-                )));
-            }
-            if !seen.insert(sh.k) {
-                return Err(ReportError::Merge(format!(
-                    "shard {s} is given twice ({})",
-                    dirs[d].display()
-                )));
-            }
-        }
-        let n = n_all.unwrap_or(0);
+    if let Some((n, seen)) = shard_census(dirs, infos)? {
         let missing: Vec<String> = (1..=n)
             .filter(|k| !seen.contains(k))
             .map(|k| format!("{k}/{n}"))
@@ -186,6 +197,43 @@ fn check_shards(dirs: &[PathBuf], infos: &[RunInfo]) -> Result<(), ReportError> 
         }
     }
     Ok(())
+}
+
+/// The state of a set of shard directories before a merge (`sweep merge --check`): `N` and the
+/// shards `K` (1-based) still missing. Directories without a complete result (no `run.json` or no
+/// `scenarios.csv`: a task that failed or is still running) count as missing and are listed in
+/// `incomplete`; the complete ones must belong together as for [`merge`].
+pub struct ShardCheck {
+    /// Number of shards of the run (0 when no complete directory is a shard).
+    pub n: usize,
+    /// Shards not (completely) present, increasing.
+    pub missing: Vec<usize>,
+    /// Directories without complete results.
+    pub incomplete: Vec<PathBuf>,
+}
+
+/// Checks a set of shard directories without merging them; see [`ShardCheck`].
+pub fn check_shard_set(dirs: &[PathBuf]) -> Result<ShardCheck, ReportError> {
+    let (complete, incomplete): (Vec<PathBuf>, Vec<PathBuf>) = dirs
+        .iter()
+        .cloned()
+        .partition(|d| d.join("run.json").is_file() && d.join("scenarios.csv").is_file());
+    let infos = complete
+        .iter()
+        .map(|d| read_run_json(&d.join("run.json")))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !infos.is_empty() {
+        check_same_run(&complete, &infos)?;
+    }
+    let (n, missing) = match shard_census(&complete, &infos)? {
+        Some((n, seen)) => (n, (1..=n).filter(|k| !seen.contains(k)).collect()),
+        None => (0, Vec::new()),
+    };
+    Ok(ShardCheck {
+        n,
+        missing,
+        incomplete,
+    })
 }
 
 /// No (scenario, controller) row in two directories; `all` is sorted by scenario id.
