@@ -285,6 +285,47 @@ fn merge_check_lists_missing_shards_for_resubmission() {
     assert!(!dir.path().join("never").exists());
 }
 
+/// Merged = unsharded to the last digit for N = 1, 3 and 7 (N = 2 above, 4 in .ci/slurm-test.sh),
+/// with the shard directories given in reverse order (shards complete in any order on a cluster).
+#[test]
+fn merges_of_any_shard_count_and_order_equal_the_whole_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("whole");
+    // SMALL with seven gusts, so that every one of seven shards has a scenario.
+    let grid: Vec<&str> = SMALL
+        .iter()
+        .map(|&x| if x == "4,12" { "4..12:7" } else { x })
+        .collect();
+    let mut a = grid.clone();
+    a.extend(["--out", whole.to_str().unwrap()]);
+    assert!(sweep(&a, dir.path()).status.success());
+    for n in [1usize, 3, 7] {
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for k in 1..=n {
+            let d = dir.path().join(format!("n{n}-s{k}"));
+            let shard = format!("{k}/{n}");
+            let mut a = grid.clone();
+            a.extend(["--shard", &shard, "--out", d.to_str().unwrap()]);
+            let o = sweep(&a, dir.path());
+            assert!(o.status.success(), "{}", stderr(&o));
+            dirs.push(d);
+        }
+        dirs.reverse();
+        let merged = dir.path().join(format!("merged-{n}"));
+        let mut m = vec!["merge", "--quiet", "--out", merged.to_str().unwrap()];
+        m.extend(dirs.iter().map(|d| d.to_str().unwrap()));
+        let o = sweep(&m, dir.path());
+        assert!(o.status.success(), "N = {n}: {}", stderr(&o));
+        for file in ["scenarios.csv", "envelope.csv"] {
+            assert_eq!(
+                std::fs::read(whole.join(file)).unwrap(),
+                std::fs::read(merged.join(file)).unwrap(),
+                "N = {n}: {file}"
+            );
+        }
+    }
+}
+
 #[test]
 fn bad_inputs_give_one_line_exit_2_and_no_files() {
     let dir = tempfile::tempdir().unwrap();
