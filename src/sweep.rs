@@ -17,6 +17,19 @@ use crate::report::{History, RunInfo, ScenarioRow};
 use crate::scenario::{self, ControllerMode, Scenario, Shard, SweepSpec};
 use std::sync::atomic::AtomicUsize;
 
+/// The engine's simulation settings of a sweep specification.
+fn sim_settings(spec: &SweepSpec, bundle: &Bundle) -> SimSettings {
+    SimSettings {
+        dt_s: spec.dt_s,
+        duration_s: spec.duration_for(bundle.airspeed_mps),
+        t_gust_s: spec.t_gust_s,
+        exc_u_ail_rad: spec.excitation.u_ail_step_rad,
+        exc_t_s: spec.excitation.t_step_s,
+        defl_limit_rad: spec.limits.deflection_rad,
+        rate_limit_rad_s: spec.limits.rate_rad_s,
+    }
+}
+
 /// One run of a plan.
 #[derive(Clone, Debug)]
 pub struct PlannedRun {
@@ -51,6 +64,34 @@ pub struct Plan {
     pub shard: Option<Shard>,
     /// Scenario ids whose time histories are recorded.
     pub histories: Vec<usize>,
+    /// SHA-256 of the whole grid before sharding ([`grid_sha256`]).
+    pub grid_sha256: String,
+}
+
+/// SHA-256 (hex) of a whole scenario grid: every scenario (id, H, amplitude, mass trajectory),
+/// the controller modes and the simulation settings, one line each in a fixed text form, so
+/// shards of one run agree on it and shards of different grids do not.
+pub fn grid_sha256(
+    scenarios: &[Scenario],
+    modes: &[ControllerMode],
+    sim: &SimSettings,
+    labels: &[String],
+) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for s in scenarios {
+        h.update(format!(
+            "{},{:?},{},{:?},{}\n",
+            s.id,
+            s.hgust_m,
+            s.amplitude.label(),
+            s.amplitude_mps,
+            s.mass.label(labels)
+        ));
+    }
+    let modes: Vec<String> = modes.iter().map(|m| m.label(labels)).collect();
+    h.update(format!("modes {}\n{sim:?}\n", modes.join(",")));
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// The engine's mode code and fixed case of a controller mode.
@@ -101,6 +142,13 @@ impl Plan {
         histories: Vec<usize>,
     ) -> Result<Plan, Error> {
         let mut scenarios = scenario::expand(&spec, bundle.airspeed_mps);
+        let labels = bundle.case_labels();
+        let grid_sha = grid_sha256(
+            &scenarios,
+            &spec.run_modes(),
+            &sim_settings(&spec, &bundle),
+            &labels,
+        );
         if let Some(sh) = shard {
             scenarios = scenario::shard(&scenarios, sh.k, sh.n).map_err(Error::bad)?;
         }
@@ -135,15 +183,7 @@ impl Plan {
                 });
             }
         }
-        let sim = SimSettings {
-            dt_s: spec.dt_s,
-            duration_s: spec.duration_for(bundle.airspeed_mps),
-            t_gust_s: spec.t_gust_s,
-            exc_u_ail_rad: spec.excitation.u_ail_step_rad,
-            exc_t_s: spec.excitation.t_step_s,
-            defl_limit_rad: spec.limits.deflection_rad,
-            rate_limit_rad_s: spec.limits.rate_rad_s,
-        };
+        let sim = sim_settings(&spec, &bundle);
         for id in &histories {
             if !scenarios.iter().any(|sc| sc.id == *id) {
                 return Err(Error::bad(format!(
@@ -161,6 +201,7 @@ impl Plan {
             sim,
             shard,
             histories,
+            grid_sha256: grid_sha,
         };
         plan.check_memory()?;
         Ok(plan)
@@ -395,6 +436,7 @@ impl Plan {
             version: env!("CARGO_PKG_VERSION").to_string(),
             bundle_name: self.bundle.name.clone(),
             bundle_sha256: self.bundle_sha.clone(),
+            grid_sha256: self.grid_sha256.clone(),
             backend: used.backend.clone(),
             adapter: used.adapter.clone(),
             driver: used.driver.clone(),

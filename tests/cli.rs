@@ -326,6 +326,41 @@ fn merges_of_any_shard_count_and_order_equal_the_whole_run() {
     }
 }
 
+/// Shards of two different grids (same bundle, timing and N, other gust half-lengths) are refused
+/// by `sweep merge`, naming the scenario grid (run.json's `grid_sha256`), and nothing is written.
+#[test]
+fn shards_of_different_grids_do_not_merge() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut dirs = Vec::new();
+    for (k, hgust) in [(1, "4,12"), (2, "4,16")] {
+        let d = dir.path().join(format!("s{k}"));
+        let shard = format!("{k}/2");
+        let grid: Vec<&str> = SMALL
+            .iter()
+            .map(|&x| if x == "4,12" { hgust } else { x })
+            .collect();
+        let mut a = grid;
+        a.extend(["--shard", &shard, "--out", d.to_str().unwrap()]);
+        let o = sweep(&a, dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+        dirs.push(d);
+    }
+    let merged = dir.path().join("merged");
+    let o = sweep(
+        &[
+            "merge",
+            "--out",
+            merged.to_str().unwrap(),
+            dirs[0].to_str().unwrap(),
+            dirs[1].to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("scenario grid"), "{}", stderr(&o));
+    assert!(!merged.exists());
+}
+
 #[test]
 fn bad_inputs_give_one_line_exit_2_and_no_files() {
     let dir = tempfile::tempdir().unwrap();

@@ -98,6 +98,16 @@ fn check_same_run(dirs: &[PathBuf], infos: &[RunInfo]) -> Result<(), ReportError
                 i.bundle_sha256.clone(),
             ));
         }
+        if !i.grid_sha256.is_empty()
+            && !i0.grid_sha256.is_empty()
+            && i.grid_sha256 != i0.grid_sha256
+        {
+            return Err(diff(
+                "grid_sha256 (the scenario grid)",
+                i0.grid_sha256.clone(),
+                i.grid_sha256.clone(),
+            ));
+        }
         if i.version != i0.version {
             return Err(diff("version", i0.version.clone(), i.version.clone()));
         }
@@ -268,6 +278,7 @@ fn merged_info(infos: &[RunInfo]) -> RunInfo {
         version: i0.version.clone(),
         bundle_name: i0.bundle_name.clone(),
         bundle_sha256: i0.bundle_sha256.clone(),
+        grid_sha256: i0.grid_sha256.clone(),
         backend: join_distinct(infos.iter().map(|i| i.backend.as_str())),
         adapter: join_distinct(infos.iter().map(|i| i.adapter.as_str())),
         driver: join_distinct(infos.iter().map(|i| i.driver.as_str())),

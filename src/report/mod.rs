@@ -162,6 +162,10 @@ pub struct RunInfo {
     pub bundle_name: String,
     /// SHA-256 of the bundle JSON (hex).
     pub bundle_sha256: String,
+    /// SHA-256 (hex) of the whole scenario grid before sharding (scenarios, controller modes,
+    /// timing, excitation, limits): shards of one run share it, so `sweep merge` refuses shards
+    /// of different grids. Empty in run.json files written before it existed.
+    pub grid_sha256: String,
     /// Backend actually used (`cpu`, `gpu`; `cpu+gpu` after merging mixed shards).
     pub backend: String,
     /// Adapter actually used (GPU name or CPU description).
