@@ -11,7 +11,8 @@ SWEEP="$(realpath "${1:?usage: .ci/slurm-test.sh PATH/TO/sweep}")"
 cd "$(dirname "$0")/.."
 if ! command -v slurmctld >/dev/null 2>&1; then
   if command -v apt-get >/dev/null 2>&1; then
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends slurm-wlm munge >/dev/null 2>&1 || true
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+      --no-install-recommends slurm-wlm munge) >/dev/null 2>&1 || true
   fi
 fi
 if ! command -v slurmctld >/dev/null 2>&1 || ! command -v munged >/dev/null 2>&1; then
@@ -38,7 +39,7 @@ munged --force --key-file="$work/munge/key" --socket="$work/munge/sock" \
 pids+=("$(cat "$work/munge/pid")")
 cat > "$work/slurm.conf" <<CONF
 ClusterName=gustsweep-ci
-SlurmctldHost=$host
+SlurmctldHost=$host(127.0.0.1)
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
@@ -61,7 +62,7 @@ JobCompType=jobcomp/none
 JobAcctGatherType=jobacct_gather/none
 SlurmctldLogFile=$work/log/slurmctld.log
 SlurmdLogFile=$work/log/slurmd.log
-NodeName=$host CPUs=$cpus State=UNKNOWN
+NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus State=UNKNOWN
 PartitionName=ci Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
 export SLURM_CONF="$work/slurm.conf"
