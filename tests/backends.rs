@@ -10,20 +10,16 @@
 //! (tests/engine.rs holds the CPU-only known answers, tests/gpu.rs the GPU-vs-CPU agreement on
 //! synthetic families and the GPU's chunking and kernels.)
 
-use gustsweep::bundle::{Bundle, System};
+mod common;
+
+use common::reference::{no_excitation, output_error_mdfs, peak, reference, run};
+use gustsweep::bundle::System;
 use gustsweep::engine::batch::{mode, status, Batch, RunOutput};
 use gustsweep::engine::{
-    build_batch, run_backend, select_backend, Backend, BackendChoice, CpuBackend, MassSpec,
-    Precision, RunSpec, SimSettings,
+    build_batch, run_backend, select_backend, Backend, BackendChoice, CpuBackend, Precision,
+    RunSpec, SimSettings,
 };
-use gustsweep::lti::{Continuous, Mat, StateSpace};
 use std::sync::atomic::AtomicUsize;
-use std::sync::OnceLock;
-
-fn reference() -> &'static Bundle {
-    static B: OnceLock<Bundle> = OnceLock::new();
-    B.get_or_init(|| gustsweep::synth::reference_bundle().expect("reference bundle"))
-}
 
 /// The backends of this machine: (name, backend, precision).
 fn backends() -> Vec<(&'static str, Backend, Precision)> {
@@ -54,69 +50,17 @@ fn on_every_backend(batch: &Batch, check: impl Fn(&str, &[RunOutput])) {
     }
 }
 
-fn sim(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
-    SimSettings {
-        dt_s: dt,
-        duration_s: duration,
-        t_gust_s: t_gust,
-        exc_u_ail_rad: 0.0,
-        exc_t_s: 0.0,
-        defl_limit_rad: None,
-        rate_limit_rad_s: None,
-    }
-}
-
-fn run(h: f64, kg: f64, m: u32) -> RunSpec {
-    RunSpec {
-        hgust_m: h,
-        amplitude_mps: 1.0,
-        mass: MassSpec::constant(kg),
-        mode: m,
-        fixed_case: 0,
-    }
-}
-
-fn peak(o: &RunOutput) -> f64 {
-    o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm)
-}
-
 /// Output-error MDFs (r = az_wtl measured − az_wtl of the case's model, zero for the true case):
 /// after a 1° aileron step at 1 s the switching must have moved to the true case by the gust at
 /// 6 s, on every backend (paper §III: the MDF of the true case has the smallest evaluated residual).
 #[test]
 fn mmac_hands_over_to_the_true_case_on_every_backend() {
     let mut b = reference().clone();
-    for c in &mut b.cases {
-        let g = c
-            .plant
-            .select_inputs(&["u_ail", "u_rud"])
-            .unwrap()
-            .select_outputs(&["az_wtl"])
-            .unwrap();
-        let (a, bb, cc, dd) = g.into_matrices();
-        let n = a.nrows();
-        let mut bq = Mat::zeros(n, 3);
-        bq.columns_mut(1, 2).copy_from(&bb);
-        let mut dq = Mat::zeros(1, 3);
-        dq[(0, 0)] = 1.0;
-        dq[(0, 1)] = -dd[(0, 0)];
-        dq[(0, 2)] = -dd[(0, 1)];
-        let q = StateSpace::with_names(
-            a,
-            bq,
-            -cc,
-            dq,
-            Continuous,
-            &["az_wtl", "u_ail", "u_rud"],
-            &["r"],
-        )
-        .unwrap();
-        c.mdf = Some(System::Continuous(q));
-    }
+    output_error_mdfs(&mut b);
     let settings = SimSettings {
         exc_u_ail_rad: 1f64.to_radians(),
         exc_t_s: 1.0,
-        ..sim(2e-3, 7.0, 6.0)
+        ..no_excitation(2e-3, 7.0, 6.0)
     };
     let runs: Vec<RunSpec> = b
         .cases
@@ -152,7 +96,7 @@ fn a_destabilising_controller_is_flagged_on_every_backend() {
         run(8.0, 0.45, mode::OPEN_LOOP),
         run(8.0, 0.15, mode::OPEN_LOOP),
     ];
-    let batch = build_batch(&b, &runs, &sim(2e-3, 20.0, 0.5)).unwrap();
+    let batch = build_batch(&b, &runs, &no_excitation(2e-3, 20.0, 0.5)).unwrap();
     on_every_backend(&batch, |name, out| {
         assert!(
             matches!(out[0].status, status::DIVERGED | status::UNSTABLE),
@@ -174,7 +118,7 @@ fn off_grid_masses_lie_between_their_neighbours_on_every_backend() {
         run(8.0, 0.3375, mode::OPEN_LOOP),
         run(8.0, 0.375, mode::OPEN_LOOP),
     ];
-    let batch = build_batch(reference(), &runs, &sim(2e-3, 2.0, 0.0)).unwrap();
+    let batch = build_batch(reference(), &runs, &no_excitation(2e-3, 2.0, 0.0)).unwrap();
     on_every_backend(&batch, |name, out| {
         let (p0, pm, p1) = (peak(&out[0]), peak(&out[1]), peak(&out[2]));
         let tol = 1e-5 * p0.max(p1);
@@ -200,7 +144,7 @@ fn static_feedback_reduces_the_peak_on_every_backend() {
         runs.push(run(8.0, kg, mode::OPEN_LOOP));
         runs.push(run(8.0, kg, mode::MATCHED));
     }
-    let batch = build_batch(&b, &runs, &sim(2e-3, 2.0, 0.0)).unwrap();
+    let batch = build_batch(&b, &runs, &no_excitation(2e-3, 2.0, 0.0)).unwrap();
     on_every_backend(&batch, |name, out| {
         for pair in out.chunks(2) {
             let (ol, cl) = (peak(&pair[0]), peak(&pair[1]));

@@ -5,43 +5,14 @@
 //! - a destabilising controller is flagged, the batch goes on;
 //! - bit-identical results for any thread count; f32 close to f64.
 
-use gustsweep::bundle::{Bundle, System};
+mod common;
+
+use common::reference::{no_excitation, output_error_mdfs, peak, reference, run};
+use gustsweep::bundle::System;
 use gustsweep::engine::batch::{mode, status};
 use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec, SimSettings};
 use gustsweep::lti::discretize::{foh_matrices, zoh_matrices};
-use gustsweep::lti::{Continuous, Mat, StateSpace};
-use std::sync::OnceLock;
-
-fn reference() -> &'static Bundle {
-    static B: OnceLock<Bundle> = OnceLock::new();
-    B.get_or_init(|| gustsweep::synth::reference_bundle().expect("reference bundle"))
-}
-
-fn no_excitation(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
-    SimSettings {
-        dt_s: dt,
-        duration_s: duration,
-        t_gust_s: t_gust,
-        exc_u_ail_rad: 0.0,
-        exc_t_s: 0.0,
-        defl_limit_rad: None,
-        rate_limit_rad_s: None,
-    }
-}
-
-fn run(h: f64, kg: f64, m: u32) -> RunSpec {
-    RunSpec {
-        hgust_m: h,
-        amplitude_mps: 1.0,
-        mass: MassSpec::constant(kg),
-        mode: m,
-        fixed_case: 0,
-    }
-}
-
-fn peak(o: &gustsweep::engine::RunOutput) -> f64 {
-    o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm)
-}
+use gustsweep::lti::Mat;
 
 /// NOTE.md §1.10 [proto] (gla.py): u_ail = -0.005 a_z,tip reduces the H = 8 m peak WRBM by
 /// 17.5 / 20.2 / 22.8 % for 150 / 300 / 450 g. Same set-up: gust at t = 0, 2 s, no excitation, and
@@ -151,34 +122,7 @@ fn wrbm_history_matches_an_independent_fine_step_simulation() {
 #[test]
 fn mmac_with_output_error_filters_selects_the_true_case() {
     let mut b = reference().clone();
-    for c in &mut b.cases {
-        let g = c
-            .plant
-            .select_inputs(&["u_ail", "u_rud"])
-            .unwrap()
-            .select_outputs(&["az_wtl"])
-            .unwrap();
-        let (a, bb, cc, dd) = g.into_matrices();
-        // r = az_wtl(measured) - az_wtl(model): inputs [az_wtl, u_ail, u_rud].
-        let n = a.nrows();
-        let mut bq = Mat::zeros(n, 3);
-        bq.columns_mut(1, 2).copy_from(&bb);
-        let mut dq = Mat::zeros(1, 3);
-        dq[(0, 0)] = 1.0;
-        dq[(0, 1)] = -dd[(0, 0)];
-        dq[(0, 2)] = -dd[(0, 1)];
-        let q = StateSpace::with_names(
-            a,
-            bq,
-            -cc,
-            dq,
-            Continuous,
-            &["az_wtl", "u_ail", "u_rud"],
-            &["r"],
-        )
-        .unwrap();
-        c.mdf = Some(System::Continuous(q));
-    }
+    output_error_mdfs(&mut b);
     let sim = SimSettings {
         exc_u_ail_rad: 1f64.to_radians(),
         exc_t_s: 1.0,

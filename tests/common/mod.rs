@@ -2,4 +2,5 @@
 #![allow(dead_code)]
 
 pub mod compleib;
+pub mod reference;
 pub mod xorshift;

@@ -1,0 +1,75 @@
+//! The reference bundle and the run fixtures the engine tests share (tests/engine.rs,
+//! tests/backends.rs).
+
+use gustsweep::bundle::{Bundle, System};
+use gustsweep::engine::{MassSpec, RunOutput, RunSpec, SimSettings};
+use gustsweep::lti::{Continuous, Mat, StateSpace};
+use std::sync::OnceLock;
+
+/// The embedded reference bundle, parsed once per test binary.
+pub fn reference() -> &'static Bundle {
+    static B: OnceLock<Bundle> = OnceLock::new();
+    B.get_or_init(|| gustsweep::synth::reference_bundle().expect("reference bundle"))
+}
+
+/// Simulation settings without the detection excitation.
+pub fn no_excitation(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
+    SimSettings {
+        dt_s: dt,
+        duration_s: duration,
+        t_gust_s: t_gust,
+        exc_u_ail_rad: 0.0,
+        exc_t_s: 0.0,
+        defl_limit_rad: None,
+        rate_limit_rad_s: None,
+    }
+}
+
+/// A 1 m/s gust of half-length `h` [m] at a constant tip mass `kg` in mode `m`.
+pub fn run(h: f64, kg: f64, m: u32) -> RunSpec {
+    RunSpec {
+        hgust_m: h,
+        amplitude_mps: 1.0,
+        mass: MassSpec::constant(kg),
+        mode: m,
+        fixed_case: 0,
+    }
+}
+
+/// The larger of the two signed WRBM peaks [N m].
+pub fn peak(o: &RunOutput) -> f64 {
+    o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm)
+}
+
+/// Replaces every case's MDF by an output-error filter on az_wtl: r = az_wtl (measured) −
+/// az_wtl of the case's own model driven by the commands, zero for the true case.
+pub fn output_error_mdfs(b: &mut Bundle) {
+    for c in &mut b.cases {
+        let g = c
+            .plant
+            .select_inputs(&["u_ail", "u_rud"])
+            .unwrap()
+            .select_outputs(&["az_wtl"])
+            .unwrap();
+        let (a, bb, cc, dd) = g.into_matrices();
+        // r = az_wtl(measured) - az_wtl(model): inputs [az_wtl, u_ail, u_rud].
+        let n = a.nrows();
+        let mut bq = Mat::zeros(n, 3);
+        bq.columns_mut(1, 2).copy_from(&bb);
+        let mut dq = Mat::zeros(1, 3);
+        dq[(0, 0)] = 1.0;
+        dq[(0, 1)] = -dd[(0, 0)];
+        dq[(0, 2)] = -dd[(0, 1)];
+        let q = StateSpace::with_names(
+            a,
+            bq,
+            -cc,
+            dq,
+            Continuous,
+            &["az_wtl", "u_ail", "u_rud"],
+            &["r"],
+        )
+        .unwrap();
+        c.mdf = Some(System::Continuous(q));
+    }
+}
