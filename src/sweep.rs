@@ -142,13 +142,10 @@ impl Plan {
         histories: Vec<usize>,
     ) -> Result<Plan, Error> {
         let mut scenarios = scenario::expand(&spec, bundle.airspeed_mps);
-        let labels = bundle.case_labels();
-        let grid_sha = grid_sha256(
-            &scenarios,
-            &spec.run_modes(),
-            &sim_settings(&spec, &bundle),
-            &labels,
-        );
+        // Every scenario runs open loop (the reference for the reduction) and under every mode.
+        let modes = spec.run_modes();
+        let sim = sim_settings(&spec, &bundle);
+        let grid_sha = grid_sha256(&scenarios, &modes, &sim, &bundle.case_labels());
         if let Some(sh) = shard {
             scenarios = scenario::shard(&scenarios, sh.k, sh.n).map_err(Error::bad)?;
         }
@@ -157,8 +154,6 @@ impl Plan {
                 "the scenario grid (or this shard of it) is empty",
             ));
         }
-        // Every scenario runs open loop (the reference for the reduction) and under every mode.
-        let modes = spec.run_modes();
         let ol = modes
             .iter()
             .position(|m| *m == ControllerMode::OpenLoop)
@@ -183,7 +178,6 @@ impl Plan {
                 });
             }
         }
-        let sim = sim_settings(&spec, &bundle);
         for id in &histories {
             if !scenarios.iter().any(|sc| sc.id == *id) {
                 return Err(Error::bad(format!(

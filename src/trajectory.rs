@@ -39,28 +39,32 @@ impl MassSpec {
         // engine before issue 12, ended a 450 -> 150 g ramp at 0.14999999999999997 kg).
         (1.0 - s) * self.from_kg + s * self.to_kg
     }
-}
 
-impl MassSpec {
     /// Label in the scenario grammar's format: `375g` for a constant mass, `ramp:450g..150g@60s`
     /// (with `+5s` when the ramp starts at 5 s) for a ramp; parses back with
     /// `scenario::parse_mass`.
     pub fn label(&self) -> String {
         if self.duration_s > 0.0 && self.from_kg != self.to_kg {
-            let mut s = format!(
-                "ramp:{}..{}@{}s",
-                mass_label(self.from_kg),
-                mass_label(self.to_kg),
-                fmt_num(self.duration_s)
-            );
-            if self.t_start_s != 0.0 {
-                s.push_str(&format!("+{}s", fmt_num(self.t_start_s)));
-            }
-            s
+            ramp_label(self.from_kg, self.to_kg, self.duration_s, self.t_start_s)
         } else {
             mass_label(self.from_kg)
         }
     }
+}
+
+/// The label of a linear tip-mass ramp: `ramp:450g..150g@60s`, with `+5s` appended when it starts
+/// at 5 s (the scenario grammar's form; one writer for `MassSpec` and the scenario axis).
+pub fn ramp_label(from_kg: f64, to_kg: f64, duration_s: f64, t_start_s: f64) -> String {
+    let mut s = format!(
+        "ramp:{}..{}@{}s",
+        mass_label(from_kg),
+        mass_label(to_kg),
+        fmt_num(duration_s)
+    );
+    if t_start_s != 0.0 {
+        s.push_str(&format!("+{}s", fmt_num(t_start_s)));
+    }
+    s
 }
 
 /// Grid interval and weight for a tip mass: plant = (1 - theta) P[i] + theta P[i + 1].

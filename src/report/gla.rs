@@ -143,7 +143,6 @@ fn bode_series(
     ctrls: &[(String, StateSpace<Continuous>)],
     grid: &[f64],
 ) -> Result<Vec<(String, Vec<f64>)>, crate::lti::LtiError> {
-    let grid = grid.to_vec();
     let gust = crate::model::GUST_INPUT;
     let nc = bundle.cases.len();
     let mut series: Vec<(String, Vec<f64>)> = Vec::new();
@@ -152,7 +151,7 @@ fn bode_series(
         let ig = c.plant.input_index(gust)?;
         let ol: Vec<f64> = c
             .plant
-            .freqresp_single(ig, iw, &grid)
+            .freqresp_single(ig, iw, grid)
             .iter()
             .map(|h| h.norm())
             .collect();
@@ -161,7 +160,7 @@ fn bode_series(
         let jw = cl.output_index("wrbm")?;
         series.push((
             format!("cl_{}", c.label),
-            cl.freqresp_single(0, jw, &grid)
+            cl.freqresp_single(0, jw, grid)
                 .iter()
                 .map(|h| h.norm())
                 .collect(),
@@ -170,7 +169,7 @@ fn bode_series(
             let clr = gla::closed_loop_full(&c.plant, kr)?;
             series.push((
                 format!("robust_{}", c.label),
-                clr.freqresp_single(0, jw, &grid)
+                clr.freqresp_single(0, jw, grid)
                     .iter()
                     .map(|h| h.norm())
                     .collect(),

@@ -5,7 +5,7 @@
 use super::error::{field_err, parse_err, ScenarioError};
 use super::tokens::{fmt_num, parse_angle_value, parse_seconds};
 use crate::gust;
-use crate::trajectory::MassSpec;
+use crate::trajectory::{ramp_label, MassSpec};
 
 /// Largest tip mass accepted anywhere in a sweep [kg]: the reference family's fixed Ritz basis is
 /// verified up to 900 g (reference-model NOTE §3: 1.1 % WRBM FRF error at 900 g).
@@ -57,18 +57,7 @@ impl MassTrajectory {
                 to_kg,
                 t_start_s,
                 duration_s,
-            } => {
-                let mut s = format!(
-                    "ramp:{}..{}@{}s",
-                    mass_label(*from_kg),
-                    mass_label(*to_kg),
-                    fmt_num(*duration_s)
-                );
-                if *t_start_s != 0.0 {
-                    s.push_str(&format!("+{}s", fmt_num(*t_start_s)));
-                }
-                s
-            }
+            } => ramp_label(*from_kg, *to_kg, *duration_s, *t_start_s),
         }
     }
 
