@@ -1,6 +1,6 @@
 //! Canonical row order and the WRBM envelopes over the swept gust half-lengths.
 
-use super::{EnvelopeRow, ReportError, ScenarioRow, OPEN_LOOP, STATUS_OK};
+use super::{percentile, EnvelopeRow, ReportError, ScenarioRow, OPEN_LOOP, STATUS_OK};
 
 /// Controller labels in run order: `open-loop` first, then the order of first appearance when the
 /// rows are taken by scenario id.
@@ -94,7 +94,8 @@ pub fn envelopes(rows: &[ScenarioRow]) -> Vec<EnvelopeRow> {
             order.iter().position(|o| o == c).unwrap_or(usize::MAX),
         )
     });
-    keys.into_iter()
+    let out: Vec<(EnvelopeRow, [f64; 4])> = keys
+        .into_iter()
         .map(|k| {
             let (m, a, c, _) = k;
             let group: Vec<&ScenarioRow> = rows.iter().filter(|r| key(r) == k).collect();
@@ -133,6 +134,22 @@ pub fn envelopes(rows: &[ScenarioRow]) -> Vec<EnvelopeRow> {
             let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             let per_seed = |f: &dyn Fn(&ScenarioRow) -> f64| mean_of(&envs(f));
             let cl_envs = envs(&|r| r.wrbm_peak_nm);
+            let ol_envs = envs(&|r| r.wrbm_peak_ol_nm);
+            // Percentiles of the peak distribution over realisations (filled in below only when
+            // some group has several).
+            let pct = |v: &[f64], p: f64| {
+                if v.len() > 1 {
+                    percentile(v, p)
+                } else {
+                    f64::NAN
+                }
+            };
+            let exceedance = [
+                pct(&ol_envs, 0.5),
+                pct(&ol_envs, 0.95),
+                pct(&cl_envs, 0.5),
+                pct(&cl_envs, 0.95),
+            ];
             let cl_sd = if cl_envs.len() > 1 {
                 let m = mean_of(&cl_envs);
                 (cl_envs.iter().map(|x| (x - m) * (x - m)).sum::<f64>()
@@ -147,7 +164,7 @@ pub fn envelopes(rows: &[ScenarioRow]) -> Vec<EnvelopeRow> {
             let e = group.first().map_or((0.0, 0.0, 0.0), |r| {
                 (r.noise_factor, r.turb_sigma_mps, r.turb_scale_m)
             });
-            EnvelopeRow {
+            (EnvelopeRow {
                 mass_trajectory: m.to_string(),
                 amplitude_spec: a.to_string(),
                 amplitude_mps: amp,
@@ -169,9 +186,37 @@ pub fn envelopes(rows: &[ScenarioRow]) -> Vec<EnvelopeRow> {
                 wrbm_rms_cl_mean_nm: mean(&|r| r.wrbm_rms_nm),
                 wrbm_env_cl_sd_nm: cl_sd,
                 wrbm_rms_psd_nm: group.first().map_or(f64::NAN, |r| r.wrbm_rms_psd_nm),
+                wrbm_env_ol_p50_nm: None,
+                wrbm_env_ol_p95_nm: None,
+                wrbm_env_cl_p50_nm: None,
+                wrbm_env_cl_p95_nm: None,
+            }, exceedance)
+        })
+        .collect();
+    // The exceedance columns exist only when some group has more than one realisation, so a file
+    // without realisations keeps exactly the columns of ENVELOPE_COLUMNS.
+    let multi = out.iter().any(|(e, _)| e.n_seeds > 1);
+    out.into_iter()
+        .map(|(mut e, x)| {
+            if multi {
+                e.wrbm_env_ol_p50_nm = Some(x[0]);
+                e.wrbm_env_ol_p95_nm = Some(x[1]);
+                e.wrbm_env_cl_p50_nm = Some(x[2]);
+                e.wrbm_env_cl_p95_nm = Some(x[3]);
             }
+            e
         })
         .collect()
+}
+
+/// The header of `envelope.csv` for these rows: [`super::ENVELOPE_COLUMNS`], then
+/// [`super::EXCEEDANCE_COLUMNS`] when the rows carry them (some group with `n_seeds > 1`).
+pub(super) fn envelope_header(rows: &[EnvelopeRow]) -> Vec<&'static str> {
+    let mut h = super::ENVELOPE_COLUMNS.to_vec();
+    if rows.iter().any(|e| e.wrbm_env_cl_p50_nm.is_some()) {
+        h.extend(super::EXCEEDANCE_COLUMNS);
+    }
+    h
 }
 
 #[cfg(test)]
@@ -234,5 +279,71 @@ mod tests {
         let mut rev = rows.clone();
         rev.reverse();
         assert_eq!(envelopes(&rev), e);
+        // One realisation: no exceedance columns.
+        assert!(e.iter().all(|r| r.wrbm_env_cl_p50_nm.is_none()));
+        assert_eq!(envelope_header(&e), super::super::ENVELOPE_COLUMNS.to_vec());
+    }
+
+    #[test]
+    fn percentile_type_7_known_answers() {
+        // Hyndman & Fan type 7 (R quantile(type = 7), numpy.percentile default), by hand:
+        // [1, 2, 3, 4]: p = 0.5 -> h = 1.5 (0-based) -> 2.5; p = 0.95 -> h = 2.85 -> 3.85.
+        let x = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(percentile(&x, 0.5), 2.5);
+        assert!((percentile(&x, 0.95) - 3.85).abs() < 1e-12);
+        assert_eq!(percentile(&x, 0.0), 1.0);
+        assert_eq!(percentile(&x, 1.0), 4.0);
+        // Odd n: the median is the middle value; one value is every quantile.
+        assert_eq!(percentile(&[5.0, 1.0, 3.0], 0.5), 3.0);
+        assert_eq!(percentile(&[7.0], 0.95), 7.0);
+        assert!(percentile(&[], 0.5).is_nan());
+        assert!(percentile(&[1.0, f64::NAN], 0.5).is_nan());
+        assert!(percentile(&x, 1.5).is_nan());
+    }
+
+    /// Four realisations at two H each: each realisation's envelope is its max over H; by hand, CL
+    /// envelopes 100, 130, 110, 120 (sorted 100, 110, 120, 130): p50 = 115, p95 = 120 + 0.85 * 10 =
+    /// 128.5; OL envelopes 200, 260, 220, 240: p50 = 230, p95 = 240 + 0.85 * 20 = 257. A one-seed
+    /// group in the same file gets NaN.
+    #[test]
+    fn exceedance_percentiles_by_hand() {
+        let cl = [100.0, 130.0, 110.0, 120.0];
+        let ol = [200.0, 260.0, 220.0, 240.0];
+        let mut rows = Vec::new();
+        let mut id = 0;
+        for (s, (c, o)) in cl.iter().zip(&ol).enumerate() {
+            for (h, f) in [(4.0, 0.9), (8.0, 1.0)] {
+                let mut r = row(id, h, "450g", "matched", c * f, o * f);
+                r.seed = s as u32 + 1;
+                r.noise_factor = 1.0;
+                rows.push(r);
+                id += 1;
+            }
+        }
+        rows.push(row(id, 4.0, "450g", "matched", 90.0, 190.0)); // quiet, seed 0
+        let e = envelopes(&rows);
+        assert_eq!(e.len(), 2);
+        let noisy = e.iter().find(|r| r.n_seeds == 4).unwrap();
+        assert_eq!(noisy.wrbm_env_cl_p50_nm, Some(115.0));
+        assert!((noisy.wrbm_env_cl_p95_nm.unwrap() - 128.5).abs() < 1e-9);
+        assert_eq!(noisy.wrbm_env_ol_p50_nm, Some(230.0));
+        assert!((noisy.wrbm_env_ol_p95_nm.unwrap() - 257.0).abs() < 1e-9);
+        assert_eq!(noisy.wrbm_env_cl_nm, 130.0);
+        let quiet = e.iter().find(|r| r.n_seeds == 1).unwrap();
+        assert!(quiet.wrbm_env_cl_p50_nm.unwrap().is_nan());
+        let h = envelope_header(&e);
+        assert_eq!(h.len(), 25);
+        assert_eq!(&h[21..], &super::super::EXCEEDANCE_COLUMNS);
+        // The CSV has the columns in that order, and the values at the end.
+        let bytes = super::super::csv::csv_bytes(&e, &h, "envelope.csv").unwrap();
+        let text = String::from_utf8(bytes).unwrap();
+        let line = text.lines().find(|l| l.contains(",4,")).unwrap();
+        let last: Vec<f64> = line.rsplit(',').take(4).map(|v| v.parse().unwrap()).collect();
+        let want = [128.5, 115.0, 257.0, 230.0];
+        assert!(
+            last.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+            "{line}"
+        );
+        assert!(text.lines().next().unwrap().ends_with("wrbm_rms_psd_nm,wrbm_env_ol_p50_nm,wrbm_env_ol_p95_nm,wrbm_env_cl_p50_nm,wrbm_env_cl_p95_nm"));
     }
 }

@@ -74,6 +74,16 @@ pub const ENVELOPE_COLUMNS: [&str; 21] = [
     "wrbm_rms_psd_nm",
 ];
 
+/// Columns `envelope.csv` has after [`ENVELOPE_COLUMNS`] when some group has more than one
+/// realisation (`n_seeds > 1`): percentiles of the peak distribution over the realisations (each
+/// realisation's envelope over H), open and closed loop ([`percentile`], type 7).
+pub const EXCEEDANCE_COLUMNS: [&str; 4] = [
+    "wrbm_env_ol_p50_nm",
+    "wrbm_env_ol_p95_nm",
+    "wrbm_env_cl_p50_nm",
+    "wrbm_env_cl_p95_nm",
+];
+
 /// Errors of the `report` module; messages name the file or directory.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -223,6 +233,37 @@ pub struct EnvelopeRow {
     /// The frequency-domain rms of the group (`ScenarioRow::wrbm_rms_psd_nm`), NaN where none.
     #[serde(default)]
     pub wrbm_rms_psd_nm: f64,
+    /// Median over the realisations of each realisation's open-loop envelope ([`percentile`] 0.5)
+    /// [N m]. Columns of [`EXCEEDANCE_COLUMNS`]: `None` in every row (no column) when no group has
+    /// more than one realisation; otherwise NaN in the groups with one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrbm_env_ol_p50_nm: Option<f64>,
+    /// 95th percentile of the same distribution (exceeded by 5 % of the realisations) [N m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrbm_env_ol_p95_nm: Option<f64>,
+    /// Median over the realisations of each realisation's closed-loop envelope [N m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrbm_env_cl_p50_nm: Option<f64>,
+    /// 95th percentile of the closed-loop envelopes over the realisations [N m].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wrbm_env_cl_p95_nm: Option<f64>,
+}
+
+/// The `p`-quantile (0 <= p <= 1) of a sample by linear interpolation between order statistics,
+/// Hyndman & Fan's type 7 (R's default, numpy's `linear`): with the sorted values `x_1 <= ... <=
+/// x_n` and `h = (n - 1) p + 1`, `Q = x_floor(h) + (h - floor(h)) (x_floor(h)+1 - x_floor(h))`
+/// (R. J. Hyndman, Y. Fan, "Sample quantiles in statistical packages", The American Statistician
+/// 50(4), 1996). NaN for an empty sample or a NaN value or p outside [0, 1].
+pub fn percentile(values: &[f64], p: f64) -> f64 {
+    if values.is_empty() || values.iter().any(|v| v.is_nan()) || !(0.0..=1.0).contains(&p) {
+        return f64::NAN;
+    }
+    let mut x = values.to_vec();
+    x.sort_by(f64::total_cmp);
+    let h = (x.len() - 1) as f64 * p;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(x.len() - 1);
+    x[lo] + (h - lo as f64) * (x[hi] - x[lo])
 }
 
 /// The load the `wrbm_*` columns hold, as plots and tables label it.

@@ -1,9 +1,9 @@
 //! The result set of a run, written as one atomic step.
 
 use super::csv::{csv_bytes, histories_csv};
-use super::envelope::{canonical, check_unique, envelopes};
+use super::envelope::{canonical, check_unique, envelope_header, envelopes};
 use super::plot::envelope_svg;
-use super::{History, ReportError, RunInfo, ScenarioRow, ENVELOPE_COLUMNS, SCENARIO_COLUMNS};
+use super::{History, ReportError, RunInfo, ScenarioRow, SCENARIO_COLUMNS};
 use std::path::{Path, PathBuf};
 
 /// Writes the result files into `dir` (created if missing) and returns their paths:
@@ -27,7 +27,7 @@ pub fn write_results(
         ),
         (
             "envelope.csv",
-            csv_bytes(&env, &ENVELOPE_COLUMNS, "envelope.csv")?,
+            csv_bytes(&env, &envelope_header(&env), "envelope.csv")?,
         ),
         ("run.json", {
             let mut j = serde_json::to_string_pretty(info).map_err(|e| ReportError::Invalid {
