@@ -5,6 +5,7 @@ use super::common::CliError;
 use crate::bundle::Bundle;
 use crate::detect::{self, DetectOptions, StudyOptions};
 use crate::detect_report;
+use crate::synth::mdf::{MdfMethod, NoiseAwareOptions};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -17,6 +18,37 @@ pub struct SynthArgs {
     /// No summary.
     #[arg(long)]
     pub quiet: bool,
+    /// MDF design: `exact` (default, the bundle of today) or `noise-aware` (exact decoupling, per
+    /// filter the observer weight, low-pass post-filter and direction that maximise the smallest
+    /// gap over the rms residual under the typical sensor noise).
+    #[arg(long, value_enum, default_value_t = MdfDesignArg::Exact)]
+    pub mdf_design: MdfDesignArg,
+    /// Synthesise only the MDFs, for the cases of this bundle, keeping its controllers, evaluator
+    /// and switching (seconds instead of the minutes of the GLA synthesis).
+    #[arg(long)]
+    pub mdfs_for: Option<PathBuf>,
+    /// Write the per-filter noise gain and gap of both MDF designs (exact and noise-aware) to this
+    /// CSV and print them.
+    #[arg(long)]
+    pub mdf_table: Option<PathBuf>,
+}
+
+/// `sweep synth --mdf-design`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MdfDesignArg {
+    /// Exact decoupling, one residual direction (the paper's construction).
+    Exact,
+    /// Exact decoupling, gap over noise gain maximised per filter.
+    NoiseAware,
+}
+
+impl MdfDesignArg {
+    fn method(self) -> MdfMethod {
+        match self {
+            MdfDesignArg::Exact => MdfMethod::Exact,
+            MdfDesignArg::NoiseAware => MdfMethod::NoiseAware(NoiseAwareOptions::default()),
+        }
+    }
 }
 
 /// Arguments of `sweep detect`.
@@ -58,19 +90,37 @@ pub struct DetectArgs {
 /// Runs `sweep synth`.
 pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
     super::common::check_file_writable(&a.out)?;
+    if let Some(t) = &a.mdf_table {
+        super::common::check_file_writable(t)?;
+    }
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let t0 = std::time::Instant::now();
     let quiet = a.quiet;
-    let (b, syn, gla) = crate::synth::synthesize_reference_bundle(threads, &|m| {
-        if !quiet {
-            eprintln!("{m}");
-        }
-    })
-    .map_err(|e| CliError::Runtime(e.to_string()))?;
+    let method = a.mdf_design.method();
+    if let Some(src) = &a.mdfs_for {
+        return run_mdfs_only(a, src, &method, t0);
+    }
+    // The table needs the other design too; the MDF part takes seconds, so it comes first.
+    let table = match &a.mdf_table {
+        Some(_) => Some(
+            mdf_table(None)
+                .map_err(|e| CliError::Runtime(e.to_string()))?,
+        ),
+        None => None,
+    };
+    let (b, syn, gla, choices) =
+        crate::synth::synthesize_reference_bundle_with(&method, threads, &|m| {
+            if !quiet {
+                eprintln!("{m}");
+            }
+        })
+        .map_err(|e| CliError::Runtime(e.to_string()))?;
     let sha = b
         .save(&a.out)
         .map_err(|e| CliError::Runtime(e.to_string()))?;
+    write_table(a, table)?;
     if !a.quiet {
+        print_noise_aware(&b, &choices);
         for (d, c) in syn.designs.iter().zip(&b.cases) {
             eprintln!(
                 "MDF {}: {} states (full {}), ||R_ii||/min||R_ij|| = {:.2e}",
@@ -97,6 +147,105 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
         );
     }
     Ok(())
+}
+
+/// `sweep synth --mdfs-for BUNDLE`: only the MDFs, on that bundle's cases.
+fn run_mdfs_only(
+    a: &SynthArgs,
+    src: &std::path::Path,
+    method: &MdfMethod,
+    t0: std::time::Instant,
+) -> Result<(), CliError> {
+    let mut b = Bundle::load(src).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let table = match &a.mdf_table {
+        Some(_) => Some(mdf_table(Some(&b)).map_err(|e| CliError::Runtime(e.to_string()))?),
+        None => None,
+    };
+    let (syn, choices) = crate::synth::replace_mdfs(&mut b, method)
+        .map_err(|e| CliError::Runtime(e.to_string()))?;
+    let sha = b
+        .save(&a.out)
+        .map_err(|e| CliError::Runtime(e.to_string()))?;
+    write_table(a, table)?;
+    if !a.quiet {
+        print_noise_aware(&b, &choices);
+        for (d, c) in syn.designs.iter().zip(&b.cases) {
+            eprintln!(
+                "MDF {}: {} states (full {}), ||R_ii||/min||R_ij|| = {:.2e}",
+                c.label,
+                d.filter.n_states(),
+                d.full_order(),
+                d.r_ii_reduced.unwrap_or(d.r_ii_full) / d.r_ij_min
+            );
+        }
+        eprintln!(
+            "MDF synthesis ({}) {:.1} s; wrote {} (sha256 {sha})",
+            method.label(),
+            t0.elapsed().as_secs_f64(),
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The per-filter noise gain and gap of both designs on the cases of `bundle` (the reference
+/// family when `None`).
+fn mdf_table(
+    bundle: Option<&Bundle>,
+) -> Result<Vec<crate::synth::MdfNoiseRow>, crate::synth::SynthError> {
+    let na = NoiseAwareOptions::default();
+    let mut rows = Vec::new();
+    for m in [MdfMethod::Exact, MdfMethod::NoiseAware(na.clone())] {
+        let (b, syn, choices) = match bundle {
+            Some(b0) => {
+                let mut b = b0.clone();
+                let (syn, ch) = crate::synth::mdf::attach_mdfs_with(
+                    &mut b,
+                    &crate::synth::reference_mdf_options(),
+                    &m,
+                )?;
+                (b, syn, ch)
+            }
+            None => crate::synth::reference_bundle_with_mdf_method(&m)?,
+        };
+        rows.extend(crate::synth::mdf_noise_rows(
+            &b,
+            &m,
+            &syn,
+            &choices,
+            &na.noise_std,
+        )?);
+    }
+    Ok(rows)
+}
+
+fn write_table(
+    a: &SynthArgs,
+    table: Option<Vec<crate::synth::MdfNoiseRow>>,
+) -> Result<(), CliError> {
+    if let (Some(path), Some(rows)) = (&a.mdf_table, table) {
+        std::fs::write(path, crate::synth::mdf_noise_csv(&rows))
+            .map_err(|e| CliError::Runtime(format!("cannot write {}: {e}", path.display())))?;
+        if !a.quiet {
+            eprint!("{}", crate::synth::mdf_noise_table(&rows));
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+fn print_noise_aware(b: &Bundle, choices: &[crate::synth::mdf::NoiseAwareChoice]) {
+    for (c, ch) in b.cases.iter().zip(choices) {
+        eprintln!(
+            "noise-aware MDF {}: observer weight {}, low-pass {} Hz, gap/noise (grid) {:.3} (exact design's {})",
+            c.label,
+            ch.observer_weight,
+            ch.lowpass_hz,
+            ch.ratio_grid,
+            ch.exact_ratio_grid
+                .map_or("-".to_string(), |v| format!("{v:.3}"))
+        );
+    }
 }
 
 fn positive(name: &str, v: Option<f64>, nonneg: bool) -> Result<Option<f64>, CliError> {

@@ -157,8 +157,18 @@ pub enum SynthError {
 /// The reference plant family with MDFs (no GLA controllers yet): the part of
 /// [`synthesize_reference_bundle`] that takes seconds. Deterministic.
 pub fn reference_bundle_with_mdfs() -> Result<(Bundle, mdf::MdfSynthesis), SynthError> {
+    reference_bundle_with_mdf_method(&mdf::MdfMethod::Exact).map(|(b, syn, _)| (b, syn))
+}
+
+/// [`reference_bundle_with_mdfs`] with the MDF design chosen by `method` (the exact design gives
+/// exactly [`reference_bundle_with_mdfs`]; the noise-aware one also names its choices in the
+/// provenance, `mdf_design`).
+#[allow(clippy::type_complexity)]
+pub fn reference_bundle_with_mdf_method(
+    method: &mdf::MdfMethod,
+) -> Result<(Bundle, mdf::MdfSynthesis, Vec<mdf::NoiseAwareChoice>), SynthError> {
     let mut b = bundle_from_aircraft(&Aircraft::reference(), "flexop-reference", false)?;
-    let syn = mdf::attach_mdfs(&mut b, &reference_mdf_options())?;
+    let (syn, choices) = mdf::attach_mdfs_with(&mut b, &reference_mdf_options(), method)?;
     let orders: Vec<String> = syn
         .designs
         .iter()
@@ -182,8 +192,84 @@ pub fn reference_bundle_with_mdfs() -> Result<(Bundle, mdf::MdfSynthesis), Synth
         reference_mdf_options().filter_dt_s,
         orders.join(", ")
     ));
+    if !choices.is_empty() {
+        note_noise_aware(&mut b, &choices);
+    }
     b.provenance.generator = format!("gustsweep {} sweep synth", env!("CARGO_PKG_VERSION"));
-    Ok((b, syn))
+    Ok((b, syn, choices))
+}
+
+/// Records a noise-aware MDF design in the provenance: a sentence in the description and
+/// `mdf_design` (per case: observer weight, low-pass corner, direction, gap over noise gain).
+pub fn note_noise_aware(b: &mut Bundle, choices: &[mdf::NoiseAwareChoice]) {
+    let per_case: Vec<String> = b
+        .cases
+        .iter()
+        .zip(choices)
+        .map(|(c, ch)| {
+            format!(
+                "{}: observer weight {}, low-pass {}",
+                c.label,
+                ch.observer_weight,
+                if ch.lowpass_hz == 0.0 {
+                    "none".to_string()
+                } else {
+                    format!("{} Hz", ch.lowpass_hz)
+                }
+            )
+        })
+        .collect();
+    b.provenance.description.push_str(&format!(
+        " MDF design noise-aware (sweep synth --mdf-design noise-aware): exact gust decoupling, per filter the observer \
+         weight, low-pass post-filter and residual direction maximising min_j ||R_ij|| over the rms residual under the \
+         typical sensor noise ({}).",
+        per_case.join("; ")
+    ));
+    let cases: serde_json::Map<String, serde_json::Value> = b
+        .cases
+        .iter()
+        .zip(choices)
+        .map(|(c, ch)| {
+            (
+                c.label.clone(),
+                serde_json::json!({
+                    "observer_weight": ch.observer_weight,
+                    "lowpass_hz": ch.lowpass_hz,
+                    "direction": ch.direction,
+                    "gap_over_noise_grid": ch.ratio_grid,
+                    "exact_design_gap_over_noise_grid": ch.exact_ratio_grid,
+                }),
+            )
+        })
+        .collect();
+    b.provenance.extra.insert(
+        "mdf_design".into(),
+        serde_json::json!({"method": "noise-aware", "cases": cases}),
+    );
+}
+
+/// Replaces the MDFs of `b` by a new synthesis on its case plants with `method` and the reference
+/// MDF options, keeping everything else (controllers, evaluator, switching); the provenance says
+/// so. Returns the synthesis and the noise-aware choices (empty for the exact design).
+#[allow(clippy::type_complexity)]
+pub fn replace_mdfs(
+    b: &mut Bundle,
+    method: &mdf::MdfMethod,
+) -> Result<(mdf::MdfSynthesis, Vec<mdf::NoiseAwareChoice>), SynthError> {
+    let (syn, choices) = mdf::attach_mdfs_with(b, &reference_mdf_options(), method)?;
+    b.provenance.description.push_str(&format!(
+        " MDFs re-synthesised by sweep synth --mdf-design {} --mdfs-for (controllers, evaluator and switching kept).",
+        method.label()
+    ));
+    if !choices.is_empty() {
+        note_noise_aware(b, &choices);
+    } else {
+        b.provenance.extra.insert(
+            "mdf_design".into(),
+            serde_json::json!({"method": method.label()}),
+        );
+    }
+    Ok((syn, choices))
 }
 
 /// Attaches GLA controllers to a bundle: per case K_i and the robust controller, designed by
@@ -257,10 +343,31 @@ pub fn synthesize_reference_bundle(
     threads: usize,
     progress: &dyn Fn(&str),
 ) -> Result<(Bundle, mdf::MdfSynthesis, gla::GlaSynthesis), SynthError> {
-    let (mut b, syn) = reference_bundle_with_mdfs()?;
+    let (b, syn, g, _) =
+        synthesize_reference_bundle_with(&mdf::MdfMethod::Exact, threads, progress)?;
+    Ok((b, syn, g))
+}
+
+/// [`synthesize_reference_bundle`] with the MDF design chosen by `method` (the exact one gives
+/// exactly [`synthesize_reference_bundle`]; the GLA controllers do not depend on the MDFs).
+#[allow(clippy::type_complexity)]
+pub fn synthesize_reference_bundle_with(
+    method: &mdf::MdfMethod,
+    threads: usize,
+    progress: &dyn Fn(&str),
+) -> Result<
+    (
+        Bundle,
+        mdf::MdfSynthesis,
+        gla::GlaSynthesis,
+        Vec<mdf::NoiseAwareChoice>,
+    ),
+    SynthError,
+> {
+    let (mut b, syn, choices) = reference_bundle_with_mdf_method(method)?;
     let spec = gla::GlaSpec::reference();
     let g = attach_gla(&mut b, &spec, gla::REFERENCE_GLA_TOML, threads, progress)?;
-    Ok((b, syn, g))
+    Ok((b, syn, g, choices))
 }
 
 /// The reference bundle JSON embedded in the binary (written by `sweep synth --out bundles/reference.json`).
@@ -269,4 +376,111 @@ pub const REFERENCE_BUNDLE_JSON: &str = include_str!("../../bundles/reference.js
 /// The reference bundle (the embedded JSON): plants, controllers and MDFs.
 pub fn reference_bundle() -> Result<Bundle, SynthError> {
     Ok(Bundle::from_json_str(REFERENCE_BUNDLE_JSON)?)
+}
+
+/// One filter's figures of merit against sensor noise (`sweep synth --mdf-table`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MdfNoiseRow {
+    /// `exact` or `noise-aware`.
+    pub design: String,
+    /// Case label.
+    pub case: String,
+    /// Tip mass of the case [kg].
+    pub tip_mass_kg: f64,
+    /// States of the filter used.
+    pub order: usize,
+    /// RMS of the residual under the typical sensor noise alone, per sample ([`mdf::noise_gain`];
+    /// what `sweep tune` normalises by) [residual units].
+    pub noise_gain: f64,
+    /// `min_{j != i} ||R_ij||_inf` of the filter used (exact norms, paper Fig. 9) [residual per
+    /// normalised input].
+    pub gap_min: f64,
+    /// `gap_min / noise_gain` [1 / noise rms].
+    pub gap_over_noise: f64,
+    /// Observer state weight [-].
+    pub observer_weight: f64,
+    /// Low-pass post-filter corner [Hz], 0 = none.
+    pub lowpass_hz: f64,
+}
+
+/// The rows of [`MdfNoiseRow`] for a synthesis on the cases of `b` (`choices` empty for the exact
+/// design), with the noise levels `noise_std` (per measured output, MDF input order).
+pub fn mdf_noise_rows(
+    b: &Bundle,
+    method: &mdf::MdfMethod,
+    syn: &mdf::MdfSynthesis,
+    choices: &[mdf::NoiseAwareChoice],
+    noise_std: &[f64],
+) -> Result<Vec<MdfNoiseRow>, mdf::MdfError> {
+    let opts = reference_mdf_options();
+    b.cases
+        .iter()
+        .zip(&syn.designs)
+        .enumerate()
+        .map(|(i, (c, d))| {
+            let noise_gain = mdf::noise_gain(&d.filter, noise_std)?;
+            let (w, lp) = choices.get(i).map_or((opts.observer_state_weight, 0.0), |ch| {
+                (ch.observer_weight, ch.lowpass_hz)
+            });
+            Ok(MdfNoiseRow {
+                design: method.label().to_string(),
+                case: c.label.clone(),
+                tip_mass_kg: c.tip_mass_kg,
+                order: d.filter.n_states(),
+                noise_gain,
+                gap_min: d.r_ij_min,
+                gap_over_noise: d.r_ij_min / noise_gain,
+                observer_weight: w,
+                lowpass_hz: lp,
+            })
+        })
+        .collect()
+}
+
+/// Columns of `sweep synth --mdf-table`.
+pub const MDF_NOISE_COLUMNS: &str = "design,case,tip_mass_kg,order,noise_gain,gap_min,gap_over_noise,observer_weight,lowpass_hz";
+
+/// The CSV of [`MdfNoiseRow`]s ([`MDF_NOISE_COLUMNS`]).
+pub fn mdf_noise_csv(rows: &[MdfNoiseRow]) -> String {
+    let mut s = format!("{MDF_NOISE_COLUMNS}\n");
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            r.design,
+            crate::report::csv_field(&r.case),
+            r.tip_mass_kg,
+            r.order,
+            r.noise_gain,
+            r.gap_min,
+            r.gap_over_noise,
+            r.observer_weight,
+            r.lowpass_hz
+        ));
+    }
+    s
+}
+
+/// A readable table of [`MdfNoiseRow`]s.
+pub fn mdf_noise_table(rows: &[MdfNoiseRow]) -> String {
+    let mut s = String::from(
+        "MDF design   case     order  noise gain  min gap     gap/noise  obs. weight  low-pass\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{:<12} {:<8} {:>5}  {:>10.4e}  {:>10.4e}  {:>9.2}  {:>11}  {}\n",
+            r.design,
+            r.case,
+            r.order,
+            r.noise_gain,
+            r.gap_min,
+            r.gap_over_noise,
+            r.observer_weight,
+            if r.lowpass_hz == 0.0 {
+                "none".to_string()
+            } else {
+                format!("{} Hz", r.lowpass_hz)
+            }
+        ));
+    }
+    s
 }

@@ -84,7 +84,7 @@ fn kalman_residual_filter(
 }
 
 /// Direction h maximising `h^T S_gap h / h^T S_own h` (generalised Rayleigh quotient, regularised).
-fn best_ratio_direction(s_gap: &Mat, s_own: &Mat) -> Vec<f64> {
+pub(super) fn best_ratio_direction(s_gap: &Mat, s_own: &Mat) -> Vec<f64> {
     let r = s_gap.nrows();
     let reg =
         s_own + Mat::identity(r, r) * (1e-9 * s_own.trace().max(f64::MIN_POSITIVE) / r as f64);

@@ -20,7 +20,7 @@ pub const FEEDTHROUGH_TOL: f64 = 1e-6;
 /// Solvability of exact decoupling with the observer-based construction, tested on the continuous
 /// model (the physics, free of sampling artefacts): the continuous gust feedthrough of the measured
 /// outputs (scaled, compressed, per normalised gust) must have full column rank.
-fn check_feedthrough(
+pub(super) fn check_feedthrough(
     md: &SampledModel,
     u0t_w: &Mat,
     gust_scale: f64,
@@ -124,7 +124,7 @@ pub fn synthesize_mdfs(
 /// Step 2: the vector mismatch of every filter on every other model on the grid, the
 /// distinguishability test, and the common residual direction h (dominant direction of the summed
 /// mismatch energy). Extracted from [`synthesize_mdfs`], same operations in the same order.
-fn residual_direction(
+pub(super) fn residual_direction(
     vf: &[VectorFilter],
     fam: &Family,
     opts: &MdfOptions,
@@ -167,23 +167,10 @@ fn scalar_filters(
     opts: &MdfOptions,
 ) -> Result<(Vec<StateSpace<Discrete>>, Vec<Vec<f64>>), MdfError> {
     let n_models = vf.len();
-    let mut inputs: Vec<String> = opts.signals.measured.clone();
-    inputs.extend(opts.signals.commands.iter().cloned());
     let scalar: Vec<StateSpace<Discrete>> = vf
         .iter()
         .enumerate()
-        .map(|(j, f)| {
-            StateSpace::with_names(
-                f.sys.a().clone(),
-                f.sys.b().clone(),
-                hrow * f.sys.c(),
-                hrow * f.sys.d(),
-                f.sys.time(),
-                &inputs,
-                &[RESIDUAL_OUTPUT.to_string()],
-            )
-            .map_err(lti(format!("model {j}: scalar filter")))
-        })
+        .map(|(j, f)| scalar_filter(&f.sys, hrow, opts, j))
         .collect::<Result<_, _>>()?;
     let sresp: Vec<Vec<DMatrix<C64>>> = scalar.iter().map(|q| q.freqresp(&fam.grid)).collect();
     let mut g = vec![vec![0.0; n_models]; n_models];
@@ -213,10 +200,32 @@ fn scalar_filters(
     Ok((scalar, g))
 }
 
+/// The scalar filter `h^T f` of a vector residual `f` (`hrow` = h as one row), inputs named the
+/// measured outputs then the commands, output [`RESIDUAL_OUTPUT`].
+pub(super) fn scalar_filter(
+    f: &StateSpace<Discrete>,
+    hrow: &Mat,
+    opts: &MdfOptions,
+    j: usize,
+) -> Result<StateSpace<Discrete>, MdfError> {
+    let mut inputs: Vec<String> = opts.signals.measured.clone();
+    inputs.extend(opts.signals.commands.iter().cloned());
+    StateSpace::with_names(
+        f.a().clone(),
+        f.b().clone(),
+        hrow * f.c(),
+        hrow * f.d(),
+        f.time(),
+        &inputs,
+        &[RESIDUAL_OUTPUT.to_string()],
+    )
+    .map_err(lti(format!("model {j}: scalar filter")))
+}
+
 /// Step 5 for filter i: the full filter scaled by its normalisation factor `c`, its reduction and
 /// its [`MdfDesign`] (`g` is row i of the unscaled gains). Extracted from [`synthesize_mdfs`], same
 /// operations in the same order.
-fn exact_design(
+pub(super) fn exact_design(
     i: usize,
     scalar: &StateSpace<Discrete>,
     c: f64,

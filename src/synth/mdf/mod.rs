@@ -92,7 +92,8 @@
 //! grid, IO scaling), `prepare` (steps 1-2: scaled, truncated design models, output compression,
 //! the shared family preparation), `vector_filter` (step 3), `internal` (internal form and norms),
 //! `direction` (steps 4-5: residual direction, normalisation), `reduce` (step 6), `exact`
-//! ([`synthesize_mdfs`]), `approximate` ([`synthesize_mdfs_approximate`]) and `attach`
+//! ([`synthesize_mdfs`]), `approximate` ([`synthesize_mdfs_approximate`]), `noise_aware`
+//! ([`synthesize_mdfs_noise_aware`]: exact decoupling, gap over noise gain maximised per filter) and `attach`
 //! ([`attach_mdfs`]). The frequency-weighted balanced truncation and Smith doubling are in
 //! [`crate::lti::weighted`].
 
@@ -104,6 +105,7 @@ mod attach;
 mod direction;
 mod exact;
 mod internal;
+mod noise_aware;
 mod prepare;
 mod reduce;
 mod sampled;
@@ -112,10 +114,13 @@ mod test_support;
 mod vector_filter;
 
 pub use approximate::{synthesize_mdfs_approximate, ApproxOptions};
-pub use attach::attach_mdfs;
+pub use attach::{attach_mdfs, attach_mdfs_with, case_models};
 pub use direction::symmetrising_scales;
 pub use exact::{synthesize_mdfs, FEEDTHROUGH_TOL};
 pub use internal::{gain, internal_form};
+pub use noise_aware::{
+    noise_gain, synthesize_mdfs_noise_aware, NoiseAwareChoice, NoiseAwareOptions,
+};
 pub use sampled::{frequency_grid, io_scaling, SampledModel};
 pub use vector_filter::{DEFLATE_NEAR_TOL, EXACT_UNOBSERVABLE_TOL, NEAR_UNOBSERVABLE_TOL};
 
@@ -374,6 +379,27 @@ impl MdfOptions {
             return bad("signals.measured", "must name at least one output".into());
         }
         Ok(())
+    }
+}
+
+/// Which MDF design to make (`sweep synth --mdf-design`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MdfMethod {
+    /// The exact design of the module documentation ([`synthesize_mdfs`]): one residual direction
+    /// for all filters, observer weight and no post-filter as in [`MdfOptions`].
+    Exact,
+    /// Exact decoupling with, per filter, the observer weight, low-pass post-filter and direction
+    /// that maximise the smallest gap over the sensor-noise gain ([`synthesize_mdfs_noise_aware`]).
+    NoiseAware(NoiseAwareOptions),
+}
+
+impl MdfMethod {
+    /// The label `sweep synth --mdf-design` takes (`exact`, `noise-aware`).
+    pub fn label(&self) -> &'static str {
+        match self {
+            MdfMethod::Exact => "exact",
+            MdfMethod::NoiseAware(_) => "noise-aware",
+        }
     }
 }
 
