@@ -102,10 +102,7 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
     }
     // The table needs the other design too; the MDF part takes seconds, so it comes first.
     let table = match &a.mdf_table {
-        Some(_) => Some(
-            mdf_table(None)
-                .map_err(|e| CliError::Runtime(e.to_string()))?,
-        ),
+        Some(_) => Some(mdf_table(None).map_err(|e| CliError::Runtime(e.to_string()))?),
         None => None,
     };
     let (b, syn, gla, choices) =
@@ -161,8 +158,8 @@ fn run_mdfs_only(
         Some(_) => Some(mdf_table(Some(&b)).map_err(|e| CliError::Runtime(e.to_string()))?),
         None => None,
     };
-    let (syn, choices) = crate::synth::replace_mdfs(&mut b, method)
-        .map_err(|e| CliError::Runtime(e.to_string()))?;
+    let (syn, choices) =
+        crate::synth::replace_mdfs(&mut b, method).map_err(|e| CliError::Runtime(e.to_string()))?;
     let sha = b
         .save(&a.out)
         .map_err(|e| CliError::Runtime(e.to_string()))?;

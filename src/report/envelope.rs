@@ -164,33 +164,36 @@ pub fn envelopes(rows: &[ScenarioRow]) -> Vec<EnvelopeRow> {
             let e = group.first().map_or((0.0, 0.0, 0.0), |r| {
                 (r.noise_factor, r.turb_sigma_mps, r.turb_scale_m)
             });
-            (EnvelopeRow {
-                mass_trajectory: m.to_string(),
-                amplitude_spec: a.to_string(),
-                amplitude_mps: amp,
-                controller: c.to_string(),
-                wrbm_env_ol_nm: env_ol,
-                wrbm_env_cl_nm: env_cl,
-                reduction_pct: 100.0 * (1.0 - env_cl / env_ol),
-                hgust_crit_ol_m: h_ol,
-                hgust_crit_cl_m: h_cl,
-                n_hgust: ok.len(),
-                n_flagged: group.len() - ok.len(),
-                noise_factor: e.0,
-                turb_sigma_mps: e.1,
-                turb_scale_m: e.2,
-                n_seeds: seeds.len(),
-                wrbm_env_ol_mean_nm: per_seed(&|r| r.wrbm_peak_ol_nm),
-                wrbm_env_cl_mean_nm: per_seed(&|r| r.wrbm_peak_nm),
-                wrbm_rms_ol_mean_nm: mean(&|r| r.wrbm_rms_ol_nm),
-                wrbm_rms_cl_mean_nm: mean(&|r| r.wrbm_rms_nm),
-                wrbm_env_cl_sd_nm: cl_sd,
-                wrbm_rms_psd_nm: group.first().map_or(f64::NAN, |r| r.wrbm_rms_psd_nm),
-                wrbm_env_ol_p50_nm: None,
-                wrbm_env_ol_p95_nm: None,
-                wrbm_env_cl_p50_nm: None,
-                wrbm_env_cl_p95_nm: None,
-            }, exceedance)
+            (
+                EnvelopeRow {
+                    mass_trajectory: m.to_string(),
+                    amplitude_spec: a.to_string(),
+                    amplitude_mps: amp,
+                    controller: c.to_string(),
+                    wrbm_env_ol_nm: env_ol,
+                    wrbm_env_cl_nm: env_cl,
+                    reduction_pct: 100.0 * (1.0 - env_cl / env_ol),
+                    hgust_crit_ol_m: h_ol,
+                    hgust_crit_cl_m: h_cl,
+                    n_hgust: ok.len(),
+                    n_flagged: group.len() - ok.len(),
+                    noise_factor: e.0,
+                    turb_sigma_mps: e.1,
+                    turb_scale_m: e.2,
+                    n_seeds: seeds.len(),
+                    wrbm_env_ol_mean_nm: per_seed(&|r| r.wrbm_peak_ol_nm),
+                    wrbm_env_cl_mean_nm: per_seed(&|r| r.wrbm_peak_nm),
+                    wrbm_rms_ol_mean_nm: mean(&|r| r.wrbm_rms_ol_nm),
+                    wrbm_rms_cl_mean_nm: mean(&|r| r.wrbm_rms_nm),
+                    wrbm_env_cl_sd_nm: cl_sd,
+                    wrbm_rms_psd_nm: group.first().map_or(f64::NAN, |r| r.wrbm_rms_psd_nm),
+                    wrbm_env_ol_p50_nm: None,
+                    wrbm_env_ol_p95_nm: None,
+                    wrbm_env_cl_p50_nm: None,
+                    wrbm_env_cl_p95_nm: None,
+                },
+                exceedance,
+            )
         })
         .collect();
     // The exceedance columns exist only when some group has more than one realisation, so a file
@@ -338,7 +341,11 @@ mod tests {
         let bytes = super::super::csv::csv_bytes(&e, &h, "envelope.csv").unwrap();
         let text = String::from_utf8(bytes).unwrap();
         let line = text.lines().find(|l| l.contains(",4,")).unwrap();
-        let last: Vec<f64> = line.rsplit(',').take(4).map(|v| v.parse().unwrap()).collect();
+        let last: Vec<f64> = line
+            .rsplit(',')
+            .take(4)
+            .map(|v| v.parse().unwrap())
+            .collect();
         let want = [128.5, 115.0, 257.0, 230.0];
         assert!(
             last.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),

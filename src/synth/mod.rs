@@ -419,9 +419,11 @@ pub fn mdf_noise_rows(
         .enumerate()
         .map(|(i, (c, d))| {
             let noise_gain = mdf::noise_gain(&d.filter, noise_std)?;
-            let (w, lp) = choices.get(i).map_or((opts.observer_state_weight, 0.0), |ch| {
-                (ch.observer_weight, ch.lowpass_hz)
-            });
+            let (w, lp) = choices
+                .get(i)
+                .map_or((opts.observer_state_weight, 0.0), |ch| {
+                    (ch.observer_weight, ch.lowpass_hz)
+                });
             Ok(MdfNoiseRow {
                 design: method.label().to_string(),
                 case: c.label.clone(),
@@ -438,7 +440,8 @@ pub fn mdf_noise_rows(
 }
 
 /// Columns of `sweep synth --mdf-table`.
-pub const MDF_NOISE_COLUMNS: &str = "design,case,tip_mass_kg,order,noise_gain,gap_min,gap_over_noise,observer_weight,lowpass_hz";
+pub const MDF_NOISE_COLUMNS: &str =
+    "design,case,tip_mass_kg,order,noise_gain,gap_min,gap_over_noise,observer_weight,lowpass_hz";
 
 /// The CSV of [`MdfNoiseRow`]s ([`MDF_NOISE_COLUMNS`]).
 pub fn mdf_noise_csv(rows: &[MdfNoiseRow]) -> String {

@@ -36,7 +36,9 @@ pub fn attach_mdfs_with(
 }
 
 /// The continuous case plants of a bundle, in case order.
-pub fn case_models(bundle: &crate::bundle::Bundle) -> Result<Vec<StateSpace<Continuous>>, MdfError> {
+pub fn case_models(
+    bundle: &crate::bundle::Bundle,
+) -> Result<Vec<StateSpace<Continuous>>, MdfError> {
     bundle
         .cases
         .iter()

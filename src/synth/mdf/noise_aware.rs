@@ -114,9 +114,10 @@ impl NoiseAwareOptions {
         let nyquist_hz = 0.5 / opts.filter_dt_s;
         let slowest_hz = opts.decay_rate_per_s / (2.0 * std::f64::consts::PI);
         if self.lowpass_hz.is_empty()
-            || self.lowpass_hz.iter().any(|f| {
-                !(f.is_finite() && (*f == 0.0 || (*f >= slowest_hz && *f < nyquist_hz)))
-            })
+            || self
+                .lowpass_hz
+                .iter()
+                .any(|f| !(f.is_finite() && (*f == 0.0 || (*f >= slowest_hz && *f < nyquist_hz))))
         {
             return bad(
                 "lowpass_hz",
@@ -376,7 +377,12 @@ fn exact_row(
                 });
             }
         }
-        row[j] = gain(&internal_form(q, &fam.weights[j])?, &fam.grid, opts.hinf_rel_tol).0;
+        row[j] = gain(
+            &internal_form(q, &fam.weights[j])?,
+            &fam.grid,
+            opts.hinf_rel_tol,
+        )
+        .0;
     }
     Ok(row)
 }
@@ -448,10 +454,11 @@ pub fn synthesize_mdfs_noise_aware(
                 }
                 starts.push(best_ratio_direction(&s_sum, &c.noise));
                 if let (Some(h), true) = (&h_exact, Some(wi) == exact_wi && fc == 0.0) {
-                    let g: Vec<f64> = (c.basis.transpose() * nalgebra::DVector::from_column_slice(h))
-                        .iter()
-                        .copied()
-                        .collect();
+                    let g: Vec<f64> = (c.basis.transpose()
+                        * nalgebra::DVector::from_column_slice(h))
+                    .iter()
+                    .copied()
+                    .collect();
                     let v = c.objective(&g);
                     exact_ratio = Some(v);
                     results.push((v, g.clone(), c.clone_light()));
@@ -482,13 +489,18 @@ pub fn synthesize_mdfs_noise_aware(
                 .fold(f64::INFINITY, f64::min);
             last_ratio = row[i] / min_off;
             if last_ratio <= opts.exactness_tol {
-                accepted = Some((q, row, c.wi, NoiseAwareChoice {
-                    observer_weight: c.weight,
-                    lowpass_hz: c.lowpass_hz,
-                    direction: h,
-                    ratio_grid: ratio,
-                    exact_ratio_grid: exact_ratio,
-                }));
+                accepted = Some((
+                    q,
+                    row,
+                    c.wi,
+                    NoiseAwareChoice {
+                        observer_weight: c.weight,
+                        lowpass_hz: c.lowpass_hz,
+                        direction: h,
+                        ratio_grid: ratio,
+                        exact_ratio_grid: exact_ratio,
+                    },
+                ));
                 break;
             }
         }
@@ -596,7 +608,11 @@ mod tests {
             let z = C64::from_polar(1.0, w[k] * 0.002);
             let l = C64::new(1.0 - a, 0.0) / (C64::new(1.0, 0.0) - C64::new(a, 0.0) / z);
             let want = &fr[k] * l;
-            assert!((&lr[k] - &want).norm() < 1e-10 * want.norm(), "w = {}", w[k]);
+            assert!(
+                (&lr[k] - &want).norm() < 1e-10 * want.norm(),
+                "w = {}",
+                w[k]
+            );
         }
         // Output covariance = sum over the impulse response D, C A^k B of h S h^T (truncated sum).
         let std = [0.3, 0.7];
@@ -609,7 +625,10 @@ mod tests {
             ak = &ak * lp.a();
         }
         let got = output_covariance(&lp, &std).unwrap();
-        assert!((&got - &want).norm() < 1e-9 * want.norm(), "{got} vs {want}");
+        assert!(
+            (&got - &want).norm() < 1e-9 * want.norm(),
+            "{got} vs {want}"
+        );
     }
 
     /// A stable 2-state, 2-output, 3-input discrete system.
@@ -637,7 +656,11 @@ mod tests {
         for (i, (d, ch)) in syn.designs.iter().zip(&choices).enumerate() {
             assert_eq!(d.decoupling, Decoupling::Exact);
             // Eq. 18 (i) on the full filter (exact norm) and on the filter used.
-            assert!(d.r_ii_full < 1e-8 * d.r_ij_min, "filter {i}: {}", d.r_ii_full);
+            assert!(
+                d.r_ii_full < 1e-8 * d.r_ij_min,
+                "filter {i}: {}",
+                d.r_ii_full
+            );
             assert!(d.r_row[i] < 1e-3 * d.r_ij_min, "filter {i}: {:?}", d.r_row);
             // The exact design's candidate was among those searched, so the optimum is no worse.
             let ex = ch.exact_ratio_grid.expect("weight 1 is a candidate");
@@ -658,13 +681,19 @@ mod tests {
             };
             let (j_grid, j_hinf, gap) = figures(&d.full);
             // Unit-minimum normalisation of the full filters (exact norms, as normalised).
-            assert!(gap >= 1.0 - 1e-5, "filter {i}: smallest full-order gap {gap}");
+            assert!(
+                gap >= 1.0 - 1e-5,
+                "filter {i}: smallest full-order gap {gap}"
+            );
             assert!(
                 (j_grid - ch.ratio_grid).abs() < 1e-6 * ch.ratio_grid,
                 "filter {i}: {j_grid} vs reported {}",
                 ch.ratio_grid
             );
-            assert!(j_hinf >= j_grid * (1.0 - 1e-6), "filter {i}: {j_hinf} < {j_grid}");
+            assert!(
+                j_hinf >= j_grid * (1.0 - 1e-6),
+                "filter {i}: {j_hinf} < {j_grid}"
+            );
             // The exact design's own filter gives its candidate's J.
             let (e_grid, e_hinf, _) = figures(&exact.designs[i].full);
             assert!(
