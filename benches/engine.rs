@@ -9,6 +9,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use gustsweep::engine::batch::mode;
+use gustsweep::engine::dense;
 use gustsweep::engine::{build_batch, Batch, CpuBackend, MassSpec, RunSpec, SimSettings};
 use nalgebra::DMatrix;
 use std::time::Duration;
@@ -226,7 +227,8 @@ fn engine_gpu(_: &mut Criterion) {
     eprintln!("engine_gpu skipped: built without feature `gpu`");
 }
 
-/// The GEMM of the step's shape: (n x n) times (n x 32), n = the plant's state count, f64 and f32.
+/// The GEMM of the step's shape: (n x n) times (n x 32), n = the plant's state count, f64 and f32,
+/// nalgebra's (matrixmultiply) and the engine's own kernel (`engine::dense`).
 fn gemm(c: &mut Criterion) {
     let n = 76;
     let cols = 32;
@@ -236,11 +238,28 @@ fn gemm(c: &mut Criterion) {
     let a = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01);
     let x = DMatrix::<f64>::from_fn(n, cols, |i, j| ((i + j) % 5) as f64 * 0.1);
     let mut y = DMatrix::<f64>::zeros(n, cols);
-    g.bench_function("f64", |bch| bch.iter(|| y.gemm(1.0, &a, &x, 0.0)));
+    g.bench_function("nalgebra_f64", |bch| bch.iter(|| y.gemm(1.0, &a, &x, 0.0)));
+    let mkn = (n, n, cols);
+    g.bench_function("engine_f64", |bch| {
+        bch.iter(|| dense::gemm_f64(y.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, false))
+    });
     let a32 = a.map(|v| v as f32);
     let x32 = x.map(|v| v as f32);
     let mut y32 = DMatrix::<f32>::zeros(n, cols);
-    g.bench_function("f32", |bch| bch.iter(|| y32.gemm(1.0, &a32, &x32, 0.0)));
+    g.bench_function("nalgebra_f32", |bch| {
+        bch.iter(|| y32.gemm(1.0, &a32, &x32, 0.0))
+    });
+    g.bench_function("engine_f32", |bch| {
+        bch.iter(|| {
+            dense::gemm_f32(
+                y32.as_mut_slice(),
+                a32.as_slice(),
+                x32.as_slice(),
+                mkn,
+                false,
+            )
+        })
+    });
     g.finish();
 }
 

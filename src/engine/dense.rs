@@ -4,9 +4,11 @@
 //! Why not nalgebra's `gemm` (matrixmultiply): at these sizes it spent more time packing operands and
 //! allocating packing buffers than multiplying, and its tiny products (1 x 30 times 30 x 32:
 //! 0.7 GFLOP/s) dominated a step with MDFs (BENCHMARKS.md). This kernel reads the column-major operands
-//! in place, keeps a 24 x 4 (f64) or 32 x 4 (f32) tile of the result in registers, and is compiled for
-//! AVX-512 and for AVX2 + FMA with run-time selection (`multiversion`); elsewhere it is plain code
-//! (on x86 CPUs without FMA, older than 2013, `mul_add` is a slow library call there).
+//! in place and keeps a tile of the result in registers sized to the register file: 24 x 4 f64 or
+//! 48 x 4 f32 with AVX-512 (32 registers), 12 x 4 or 24 x 4 with AVX2 + FMA (16 registers), chosen at
+//! run time; elsewhere it is plain code (on x86 CPUs without FMA, older than 2013, `mul_add` is a
+//! slow library call there). Each tile's panel of the matrix is multiplied with all the block's
+//! columns before the next, so it is read from L1 rather than L2.
 //!
 //! Every result element is `fma(a[i][k-1], x[k-1], ... fma(a[i][0], x[0], 0))` in the order of k (for
 //! matrices of fewer than 4 rows: 8 interleaved partial sums of that form, added pairwise), then added
@@ -17,25 +19,26 @@
 
 use multiversion::multiversion;
 
-/// One tile: `R` rows from `i0` times the 4 columns `x4` (each of length `k`) into `o4` (4 columns of
-/// length `m`).
+/// One tile: `$r` rows from `i0` times the `$nc` columns of `xg` (column `c` at `c * ldx`, `k` long)
+/// into `og` (column `c` at `c * ldo`).
 macro_rules! tile {
-    ($t:ty, $r:expr, $m:expr, $k:expr, $a:expr, $x4:expr, $o4:expr, $i0:expr, $acc:expr) => {{
-        let (x0, rest) = $x4.split_at($k);
-        let (x1, rest) = rest.split_at($k);
-        let (x2, x3) = rest.split_at($k);
-        let mut s = [[0.0 as $t; $r]; 4];
-        for kk in 0..$k {
-            let ac: &[$t; $r] = (&$a[kk * $m + $i0..][..$r]).try_into().expect("tile rows");
-            let b = [x0[kk], x1[kk], x2[kk], x3[kk]];
-            for c in 0..4 {
+    ($t:ty, $r:expr, $nc:expr, $d:expr, $a:expr, $xg:expr, $og:expr, $i0:expr, $acc:expr) => {{
+        let Dims {
+            k, lda, ldx, ldo, ..
+        } = $d;
+        let xs: [&[$t]; $nc] = std::array::from_fn(|c| &$xg[c * ldx..][..k]);
+        let mut s = [[0.0 as $t; $r]; $nc];
+        for kk in 0..k {
+            let ac: &[$t; $r] = (&$a[kk * lda + $i0..][..$r]).try_into().expect("tile rows");
+            for c in 0..$nc {
+                let b = xs[c][kk];
                 for r in 0..$r {
-                    s[c][r] = ac[r].mul_add(b[c], s[c][r]);
+                    s[c][r] = ac[r].mul_add(b, s[c][r]);
                 }
             }
         }
         for (c, sc) in s.iter().enumerate() {
-            let o = &mut $o4[c * $m + $i0..][..$r];
+            let o = &mut $og[c * ldo + $i0..][..$r];
             for (ov, &sv) in o.iter_mut().zip(sc) {
                 *ov = if $acc { *ov + sv } else { sv };
             }
@@ -43,106 +46,257 @@ macro_rules! tile {
     }};
 }
 
-/// All row tiles of one group of 4 columns: `$rmain`-row tiles, then 8, 4 and single rows.
-macro_rules! group {
-    ($t:ty, $rmain:expr, $m:expr, $k:expr, $a:expr, $x4:expr, $o4:expr, $acc:expr) => {{
-        let mut i0 = 0;
-        while i0 + $rmain <= $m {
-            tile!($t, $rmain, $m, $k, $a, $x4, $o4, i0, $acc);
-            i0 += $rmain;
-        }
-        while i0 + 8 <= $m {
-            tile!($t, 8, $m, $k, $a, $x4, $o4, i0, $acc);
-            i0 += 8;
-        }
-        while i0 + 4 <= $m {
-            tile!($t, 4, $m, $k, $a, $x4, $o4, i0, $acc);
-            i0 += 4;
-        }
-        while i0 < $m {
-            tile!($t, 1, $m, $k, $a, $x4, $o4, i0, $acc);
-            i0 += 1;
+/// One pass over the rows `i0..` in tiles of `$r` rows (as many as fit), each tile multiplied with
+/// every group of 4 columns (and the last group of 1 to 3) before the next tile starts: the tile's
+/// `$r x k` panel of `a` stays in L1 while the block's columns stream past it (the plant's `a` of
+/// 76 x 76 f64, 46 KB, does not fit a 32 KB L1 whole).
+macro_rules! row_pass {
+    ($t:ty, $r:expr, $d:expr, $a:expr, $x:expr, $out:expr, $i0:expr, $acc:expr) => {{
+        let Dims { m, n, ldx, ldo, .. } = $d;
+        let full = n / 4;
+        while $i0 + $r <= m {
+            for g in 0..full {
+                let (xg, og) = (&$x[g * 4 * ldx..], &mut $out[g * 4 * ldo..]);
+                tile!($t, $r, 4, $d, $a, xg, og, $i0, $acc);
+            }
+            if n % 4 > 0 {
+                let (xg, og) = (&$x[full * 4 * ldx..], &mut $out[full * 4 * ldo..]);
+                match n % 4 {
+                    3 => tile!($t, $r, 3, $d, $a, xg, og, $i0, $acc),
+                    2 => tile!($t, $r, 2, $d, $a, xg, og, $i0, $acc),
+                    _ => tile!($t, $r, 1, $d, $a, xg, og, $i0, $acc),
+                }
+            }
+            $i0 += $r;
         }
     }};
 }
 
-/// The kernel for one element type; see the module documentation.
+/// The kernel for one element type and one register file; see the module documentation.
 macro_rules! kernel {
-    ($name:ident, $t:ty, $rmain:expr) => {
-        /// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; all column-major, contiguous.
-        #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-        pub(crate) fn $name(
-            out: &mut [$t],
-            a: &[$t],
-            x: &[$t],
-            (m, k, n): (usize, usize, usize),
-            acc: bool,
-        ) {
-            assert!(
-                out.len() == m * n && a.len() == m * k && x.len() == k * n,
-                "gemm operand sizes"
-            );
-            if m == 0 || n == 0 {
-                return;
-            }
-            if k == 0 {
-                if !acc {
-                    out.fill(0.0);
-                }
-                return;
-            }
+    ($name:ident, $t:ty, $rmain:expr, $target:literal) => {
+        /// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; column-major with the leading
+        /// dimensions of `d`, sizes checked by the caller.
+        #[multiversion(targets($target))]
+        fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool) {
+            let Dims {
+                m,
+                k,
+                n,
+                lda,
+                ldx,
+                ldo,
+            } = d;
             if m < 4 {
                 // Rows of MDF outputs and the like: each element a dot product of length k, summed in
-                // 8 interleaved partial sums (vectorised along k), the same for every column.
-                for (oc, xc) in out.chunks_exact_mut(m).zip(x.chunks_exact(k)) {
-                    for (i, ov) in oc.iter_mut().enumerate() {
-                        let mut p = [0.0 as $t; 8];
+                // 8 interleaved partial sums (vectorised along k), the same for every column; four
+                // columns at a time so that their chains overlap (the last group repeats its last
+                // column's data, computed and not stored).
+                for g in 0..n.div_ceil(4) {
+                    let nc = 4.min(n - 4 * g);
+                    let xs: [&[$t]; 4] =
+                        std::array::from_fn(|c| &x[(4 * g + c.min(nc - 1)) * ldx..][..k]);
+                    for i in 0..m {
+                        let mut p = [[0.0 as $t; 8]; 4];
                         let mut kk = 0;
                         while kk + 8 <= k {
-                            for l in 0..8 {
-                                p[l] = a[(kk + l) * m + i].mul_add(xc[kk + l], p[l]);
+                            for c in 0..4 {
+                                for l in 0..8 {
+                                    p[c][l] = a[(kk + l) * lda + i].mul_add(xs[c][kk + l], p[c][l]);
+                                }
                             }
                             kk += 8;
                         }
-                        for l in 0..k - kk {
-                            p[l] = a[(kk + l) * m + i].mul_add(xc[kk + l], p[l]);
+                        for c in 0..4 {
+                            for l in 0..k - kk {
+                                p[c][l] = a[(kk + l) * lda + i].mul_add(xs[c][kk + l], p[c][l]);
+                            }
                         }
-                        let sum = ((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]));
-                        *ov = if acc { *ov + sum } else { sum };
+                        for (c, pc) in p.iter().enumerate().take(nc) {
+                            let sum = ((pc[0] + pc[4]) + (pc[1] + pc[5]))
+                                + ((pc[2] + pc[6]) + (pc[3] + pc[7]));
+                            let ov = &mut out[(4 * g + c) * ldo + i];
+                            *ov = if acc { *ov + sum } else { sum };
+                        }
                     }
                 }
                 return;
             }
-            let mut j0 = 0;
-            while j0 < n {
-                let nc = 4.min(n - j0);
-                if nc == 4 {
-                    let x4 = &x[j0 * k..(j0 + 4) * k];
-                    let o4 = &mut out[j0 * m..(j0 + 4) * m];
-                    group!($t, $rmain, m, k, a, x4, o4, acc);
-                } else {
-                    // The last group of fewer than 4 columns is padded with copies of its first
-                    // column (computed, not stored), so that every column goes through the same tiles.
-                    let mut x4 = vec![0.0 as $t; 4 * k];
-                    let mut o4 = vec![0.0 as $t; 4 * m];
-                    for c in 0..4 {
-                        let src = j0 + c.min(nc - 1);
-                        x4[c * k..(c + 1) * k].copy_from_slice(&x[src * k..(src + 1) * k]);
-                        o4[c * m..(c + 1) * m].copy_from_slice(&out[src * m..(src + 1) * m]);
+            let mut i0 = 0;
+            row_pass!($t, $rmain, d, a, x, out, i0, acc);
+            row_pass!($t, 8, d, a, x, out, i0, acc);
+            row_pass!($t, 4, d, a, x, out, i0, acc);
+            row_pass!($t, 1, d, a, x, out, i0, acc);
+        }
+    };
+}
+
+/// Sizes and leading dimensions (column strides) of one product `out (m x n) = a (m x k) x (k x n)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dims {
+    /// Rows of `a` and `out`.
+    pub m: usize,
+    /// Columns of `a`, rows of `x`.
+    pub k: usize,
+    /// Columns of `x` and `out`.
+    pub n: usize,
+    /// Column stride of `a` (>= m).
+    pub lda: usize,
+    /// Column stride of `x` (>= k).
+    pub ldx: usize,
+    /// Column stride of `out` (>= m).
+    pub ldo: usize,
+}
+
+impl Dims {
+    /// Contiguous operands.
+    pub fn packed((m, k, n): (usize, usize, usize)) -> Self {
+        Self {
+            m,
+            k,
+            n,
+            lda: m,
+            ldx: k,
+            ldo: m,
+        }
+    }
+
+    /// Elements a column-major slice of `rows x cols` with column stride `ld` spans.
+    fn span(rows: usize, cols: usize, ld: usize) -> usize {
+        if rows == 0 || cols == 0 {
+            0
+        } else {
+            (cols - 1) * ld + rows
+        }
+    }
+}
+
+// Rows of the main register tile, per register file, with 4 columns: three vector registers of
+// the type (12 accumulators; AVX2 has 16 registers, AVX-512 32). A tile wider than the register
+// file spills its accumulators on every k: the first kernel used the AVX-512 tile (24 x 4 f64 = 24
+// registers) on AVX2 too, where it ran at about a third of the FMA peak (issue 11, BENCHMARKS.md).
+kernel!(gemm_f64_avx512, f64, 24, "x86_64+avx512f+avx512vl+fma");
+kernel!(gemm_f64_avx2, f64, 12, "x86_64+avx2+fma");
+kernel!(gemm_f32_avx512, f32, 48, "x86_64+avx512f+avx512vl+fma");
+kernel!(gemm_f32_avx2, f32, 24, "x86_64+avx2+fma");
+
+/// The kernels of a step besides the products, for one element type: compiled for the same targets
+/// (the engine's stepping loop itself is built for the baseline x86-64, where `mul_add` is a library
+/// call and vectors are two lanes wide).
+macro_rules! elementwise {
+    ($small:ident, $flush:ident, $t:ty) => {
+        /// `out[c][r..] += B x[c][r..]` for every column `c` (column stride `nx` in `x` and `out`) and
+        /// every `(r, k, [b00, b01, b10, b11])` of `blocks`, a diagonal block of k = 1 or 2 states:
+        /// `b00 x0` for k = 1, `fma(b01, x1, b00 x0)` and `fma(b11, x1, b10 x0)` for k = 2.
+        #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+        pub fn $small(out: &mut [$t], x: &[$t], nx: usize, blocks: &[(usize, usize, [$t; 4])]) {
+            for (xc, oc) in x.chunks_exact(nx).zip(out.chunks_exact_mut(nx)) {
+                for &(r, k, [b00, b01, b10, b11]) in blocks {
+                    if k == 1 {
+                        oc[r] += b00 * xc[r];
+                    } else {
+                        let (x0, x1) = (xc[r], xc[r + 1]);
+                        oc[r] += b01.mul_add(x1, b00 * x0);
+                        oc[r + 1] += b11.mul_add(x1, b10 * x0);
                     }
-                    group!($t, $rmain, m, k, a, x4, o4, acc);
-                    out[j0 * m..(j0 + nc) * m].copy_from_slice(&o4[..nc * m]);
                 }
-                j0 += 4;
+            }
+        }
+
+        /// Sets the entries smaller in magnitude than `below` to zero (a branch-free select).
+        #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+        pub fn $flush(v: &mut [$t], below: $t) {
+            for e in v {
+                *e = if e.abs() < below { 0.0 } else { *e };
             }
         }
     };
 }
 
-// Rows of the main register tile: three AVX-512 registers of f64, two of f32 (4 columns: 12 or 8
-// accumulator registers of the 32).
-kernel!(gemm_f64, f64, 24);
-kernel!(gemm_f32, f32, 32);
+elementwise!(small_blocks_f64, flush_f64, f64);
+elementwise!(small_blocks_f32, flush_f32, f32);
+
+/// Whether the AVX-512 tiles apply (checked once per process by the standard library's cache).
+fn wide() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Checks the operand sizes and handles the empty shapes shared by both element types.
+fn trivial<T: Copy + Default>(out: &mut [T], a: &[T], x: &[T], d: Dims, acc: bool) -> bool {
+    let Dims {
+        m,
+        k,
+        n,
+        lda,
+        ldx,
+        ldo,
+    } = d;
+    assert!(
+        lda >= m
+            && ldx >= k
+            && ldo >= m
+            && out.len() >= Dims::span(m, n, ldo)
+            && a.len() >= Dims::span(m, k, lda)
+            && x.len() >= Dims::span(k, n, ldx),
+        "gemm operand sizes"
+    );
+    if m == 0 || n == 0 {
+        return true;
+    }
+    if k == 0 {
+        if !acc {
+            for c in 0..n {
+                out[c * ldo..][..m].fill(T::default());
+            }
+        }
+        return true;
+    }
+    false
+}
+
+/// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; all column-major, contiguous.
+pub fn gemm_f64(out: &mut [f64], a: &[f64], x: &[f64], mkn: (usize, usize, usize), acc: bool) {
+    gemm_f64_ld(out, a, x, Dims::packed(mkn), acc);
+}
+
+/// [`gemm_f64`] on column-major operands with the leading dimensions of `d` (sub-blocks of larger
+/// matrices, e.g. a diagonal block's rows of a block of states).
+pub fn gemm_f64_ld(out: &mut [f64], a: &[f64], x: &[f64], d: Dims, acc: bool) {
+    if trivial(out, a, x, d, acc) {
+        return;
+    }
+    if wide() {
+        gemm_f64_avx512(out, a, x, d, acc);
+    } else {
+        gemm_f64_avx2(out, a, x, d, acc);
+    }
+}
+
+/// The f32 twin of [`gemm_f64`].
+pub fn gemm_f32(out: &mut [f32], a: &[f32], x: &[f32], mkn: (usize, usize, usize), acc: bool) {
+    gemm_f32_ld(out, a, x, Dims::packed(mkn), acc);
+}
+
+/// The f32 twin of [`gemm_f64_ld`].
+pub fn gemm_f32_ld(out: &mut [f32], a: &[f32], x: &[f32], d: Dims, acc: bool) {
+    if trivial(out, a, x, d, acc) {
+        return;
+    }
+    if wide() {
+        gemm_f32_avx512(out, a, x, d, acc);
+    } else {
+        gemm_f32_avx2(out, a, x, d, acc);
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -207,6 +361,42 @@ mod tests {
                 (&out32.map(f64::from) - &want).amax() <= 1e-4,
                 "{m}x{k}x{n} f32"
             );
+        }
+    }
+
+    /// Products on sub-blocks of larger matrices (leading dimensions above the row counts) equal
+    /// nalgebra's product of the same views, and leave the rest of `out` untouched.
+    #[test]
+    fn strided_blocks_match_nalgebra() {
+        let mut rng = SplitMix(5);
+        for &(r0, m, k, n) in &[(3, 24, 24, 32), (0, 2, 2, 5), (50, 14, 14, 9), (7, 1, 1, 4)] {
+            let big = r0 + m + 3;
+            let a = DMatrix::<f64>::from_fn(m, k, |_, _| rng.uniform());
+            // x and out are the rows r0.. of `big`-row matrices (the state block layout).
+            let x = DMatrix::<f64>::from_fn(big, n, |_, _| rng.uniform());
+            let o0 = DMatrix::<f64>::from_fn(big, n, |_, _| rng.uniform());
+            let want = &a * x.rows(r0, k);
+            let mut out = o0.clone();
+            let d = Dims {
+                m,
+                k,
+                n,
+                lda: m,
+                ldx: big,
+                ldo: big,
+            };
+            gemm_f64_ld(
+                &mut out.as_mut_slice()[r0..],
+                a.as_slice(),
+                &x.as_slice()[r0..],
+                d,
+                true,
+            );
+            let got = out.rows(r0, m) - o0.rows(r0, m);
+            assert!((got - &want).amax() <= 1e-13, "{r0} {m}x{k}x{n}");
+            for i in (0..big).filter(|i| !(r0..r0 + m).contains(i)) {
+                assert_eq!(out.row(i), o0.row(i), "row {i} outside the block changed");
+            }
         }
     }
 

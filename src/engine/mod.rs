@@ -7,7 +7,7 @@
 pub mod batch;
 pub mod build;
 pub mod cpu;
-mod dense;
+pub mod dense;
 pub mod evaluator;
 #[cfg(feature = "gpu")]
 pub mod gpu;

@@ -19,6 +19,7 @@
 //! 6. state updates of plant, controllers and MDFs (each at its own rate).
 
 use super::batch::{mass_key, Batch, RoutedSys, RunOutput, RunParams, SysDesc, NO_SLOT};
+use super::dense::Dims;
 use super::EngineError;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -37,6 +38,12 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous slices of sizes m x n,
     /// m x k, k x n): the engine's own kernel (`engine/dense.rs`), bit-identical per column.
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
+    /// [`Real::gemm`] with leading dimensions (`engine::dense::Dims`).
+    fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool);
+    /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal plant (`engine::dense::small_blocks_f64`).
+    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]);
+    /// Entries below `below` in magnitude set to zero (`engine::dense::flush_f64`).
+    fn flush(v: &mut [Self], below: Self);
     /// State entries smaller in magnitude than this are set to zero after every update (and matrix
     /// entries when converted).
     ///
@@ -56,6 +63,15 @@ impl Real for f64 {
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool) {
         super::dense::gemm_f64(out, a, x, mkn, acc);
     }
+    fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
+        super::dense::gemm_f64_ld(out, a, x, d, acc);
+    }
+    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]) {
+        super::dense::small_blocks_f64(out, x, nx, blocks);
+    }
+    fn flush(v: &mut [Self], below: Self) {
+        super::dense::flush_f64(v, below);
+    }
     fn of(v: f64) -> Self {
         if v.abs() < Self::FLUSH_BELOW {
             0.0
@@ -72,6 +88,15 @@ impl Real for f32 {
     const FLUSH_BELOW: Self = 1e-30;
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool) {
         super::dense::gemm_f32(out, a, x, mkn, acc);
+    }
+    fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
+        super::dense::gemm_f32_ld(out, a, x, d, acc);
+    }
+    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]) {
+        super::dense::small_blocks_f32(out, x, nx, blocks);
+    }
+    fn flush(v: &mut [Self], below: Self) {
+        super::dense::flush_f32(v, below);
     }
     #[allow(clippy::cast_possible_truncation)]
     fn of(v: f64) -> Self {
@@ -148,14 +173,17 @@ impl<T: Real> Sys<T> {
     }
 }
 
+/// An MDF or controller with its signal routing, and its block-diagonal realisation when that is
+/// worth it ([`Structured::of`]; its state is internal, so any realisation serves).
 struct Routed<T: Real> {
     sys: Sys<T>,
+    fast: Option<Structured<T>>,
     inputs: Vec<usize>,
     outputs: Vec<usize>,
 }
 
 impl<T: Real> Routed<T> {
-    fn new(batch: &Batch, r: &RoutedSys) -> Self {
+    fn new(batch: &Batch, r: &RoutedSys, structured: bool) -> Self {
         let ins = &batch.route[r.in_route as usize..(r.in_route + r.sys.n_u) as usize];
         let outs = if r.out_route == u32::MAX {
             &[][..]
@@ -164,6 +192,7 @@ impl<T: Real> Routed<T> {
         };
         Self {
             sys: Sys::new(batch, &r.sys),
+            fast: structured.then(|| Structured::of(batch, &r.sys)).flatten(),
             inputs: ins.iter().map(|&i| i as usize).collect(),
             outputs: outs.iter().map(|&i| i as usize).collect(),
         }
@@ -181,49 +210,98 @@ struct Prepared<T: Real> {
     flush: bool,
 }
 
-/// A plant slot in block-diagonal coordinates `x = T z`: `Phi_z = T^-1 Phi T` block diagonal,
-/// `G_z = T^-1 G`, `C_z = C T`, `D` unchanged. Each diagonal block is stored as its own small matrix.
+/// A discrete system (a plant slot, an MDF, a controller) in block-diagonal coordinates `x = T z`:
+/// `Phi_z = T^-1 Phi T` block diagonal,
+/// `G_z = T^-1 G`, `C_z = C T`, `D` unchanged. Diagonal blocks of 3 states and more are stored as
+/// their own small matrices and stepped with the dense kernel on the block's rows; the 1 x 1 and
+/// 2 x 2 blocks (real and complex-pair modes: most of them) as plain coefficients, stepped column by
+/// column.
 struct Structured<T: Real> {
     blocks: Vec<(usize, DMatrix<T>)>,
+    /// `(first state, size, [a00, a01, a10, a11])` of each block of 1 or 2 states.
+    small: Vec<(usize, usize, [T; 4])>,
     g: DMatrix<T>,
     c: DMatrix<T>,
     d: DMatrix<T>,
 }
 
+/// Blocks of at most this many states are stepped as plain coefficients ([`Structured`]).
+const SMALL_BLOCK: usize = 2;
+
 impl<T: Real> Structured<T> {
-    fn new(batch: &Batch, s: &SysDesc) -> Result<Self, EngineError> {
-        let phi = to_mat::<f64>(batch.mat(s.a, s.n_x, s.n_x), s.n_x, s.n_x);
-        let bd =
-            crate::lti::bdschur::block_diagonal_matrix(&phi, BDSCHUR_COND_MAX).map_err(|e| {
-                EngineError::Lti {
-                    context: "block-diagonal plant realisation".into(),
-                    source: e,
-                }
-            })?;
-        let g = to_mat::<f64>(batch.mat(s.b, s.n_x, s.n_u), s.n_x, s.n_u);
-        let c = to_mat::<f64>(batch.mat(s.c, s.n_y, s.n_x), s.n_y, s.n_x);
-        let d = to_mat::<f64>(batch.mat(s.d, s.n_y, s.n_u), s.n_y, s.n_u);
+    /// The realisation of the batch's system `s`, when its block-diagonalisation succeeds and
+    /// saves at least half of the state-update flops (`None` otherwise: step it densely).
+    fn of(batch: &Batch, s: &SysDesc) -> Option<Self> {
+        let m = |off, r, c| to_mat::<f64>(batch.mat(off, r, c), r, c);
+        Self::from_matrices(
+            &m(s.a, s.n_x, s.n_x),
+            &m(s.b, s.n_x, s.n_u),
+            &m(s.c, s.n_y, s.n_x),
+            &m(s.d, s.n_y, s.n_u),
+        )
+    }
+
+    fn from_matrices(
+        phi: &DMatrix<f64>,
+        g: &DMatrix<f64>,
+        c: &DMatrix<f64>,
+        d: &DMatrix<f64>,
+    ) -> Option<Self> {
+        let bd = crate::lti::bdschur::block_diagonal_matrix(phi, BDSCHUR_COND_MAX).ok()?;
+        let n = phi.nrows();
+        if 2 * bd.blocks.iter().map(|&(_, k)| k * k).sum::<usize>() > n * n {
+            return None;
+        }
         let cast = |m: &DMatrix<f64>| m.map(T::of);
-        Ok(Self {
-            blocks: bd
-                .blocks
+        let (small, large): (Vec<_>, Vec<_>) =
+            bd.blocks.iter().partition(|&&(_, k)| k <= SMALL_BLOCK);
+        Some(Self {
+            blocks: large
                 .iter()
-                .map(|&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).into_owned())))
+                .map(|&&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).into_owned())))
                 .collect(),
-            g: cast(&(&bd.inverse * &g)),
-            c: cast(&(&c * &bd.transform)),
-            d: cast(&d),
+            small: small
+                .iter()
+                .map(|&&(r, k)| {
+                    let at = |i: usize, j: usize| {
+                        if i < k && j < k {
+                            T::of(bd.a[(r + i, r + j)])
+                        } else {
+                            T::zero()
+                        }
+                    };
+                    (r, k, [at(0, 0), at(0, 1), at(1, 0), at(1, 1)])
+                })
+                .collect(),
+            g: cast(&(&bd.inverse * g)),
+            c: cast(&(c * &bd.transform)),
+            d: cast(d),
         })
     }
 
-    /// `xn = Phi_z x + G_z v` block by block.
+    /// `xn = Phi_z x + G_z v` block by block (each state: `G_z v` plus the block row's products).
     fn advance(&self, xn: &mut DMatrix<T>, x: &DMatrix<T>, v: &DMatrix<T>) {
         mul(xn, &self.g, v);
+        let (nx, nb) = x.shape();
         for (r, a) in &self.blocks {
             let k = a.nrows();
-            let mut out = xn.rows_mut(*r, k);
-            out.gemm(T::one(), a, &x.rows(*r, k), T::one());
+            let d = Dims {
+                m: k,
+                k,
+                n: nb,
+                lda: k,
+                ldx: nx,
+                ldo: nx,
+            };
+            T::gemm_ld(
+                &mut xn.as_mut_slice()[*r..],
+                a.as_slice(),
+                &x.as_slice()[*r..],
+                d,
+                true,
+            );
         }
+        T::small_blocks(xn.as_mut_slice(), x.as_slice(), nx, &self.small);
     }
 }
 
@@ -235,8 +313,11 @@ pub struct CpuBackend {
     /// Runs per block (columns of the per-step matrix products).
     pub block: usize,
     /// Step constant-mass plants in a block-diagonal realisation (real Schur + Sylvester decoupling,
-    /// `lti::bdschur`): same input-output behaviour, several times fewer flops. Ramps always use
-    /// the dense physical-coordinate plants (their states must mean the same on every grid point).
+    /// `lti::bdschur`; the default): same input-output behaviour, about a quarter of the flops of
+    /// the dense plant (reference 300 g plant: blocks 24 + 11 x 2 + 30 x 1), and twice the
+    /// scenario-steps/s (BENCHMARKS.md, issue 11). Ramps always use the dense physical-coordinate
+    /// plants (their states must mean the same on every grid point), and so does a slot whose
+    /// block-diagonalisation fails. Off: the dense plant everywhere (`sweep --dense`).
     pub structured: bool,
     /// Set states below [`Real::FLUSH_BELOW`] to zero after every update (the default). Off only to
     /// show that the flush changes nothing but the speed.
@@ -253,7 +334,7 @@ impl Default for CpuBackend {
         Self {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             block: 32,
-            structured: false,
+            structured: true,
             flush: true,
         }
     }
@@ -303,21 +384,23 @@ impl CpuBackend {
                 batch.runs.len()
             )));
         }
-        let mut structured: Vec<Option<Structured<T>>> =
-            batch.plants.iter().map(|_| None).collect();
-        if self.structured {
-            for r in &batch.runs {
-                let j = r.slot as usize;
-                if r.slot != NO_SLOT && structured[j].is_none() {
-                    structured[j] = Some(Structured::new(batch, &batch.plants[j])?);
-                }
-            }
+        // The block-diagonal realisation of every slot a constant-mass run uses; a slot whose
+        // decomposition fails keeps the dense plant (the same input-output behaviour).
+        let mut used = vec![false; batch.plants.len()];
+        for r in batch.runs.iter().filter(|r| r.slot != NO_SLOT) {
+            used[r.slot as usize] = self.structured;
         }
+        let structured: Vec<Option<Structured<T>>> = batch
+            .plants
+            .iter()
+            .zip(&used)
+            .map(|(p, &u)| u.then(|| Structured::of(batch, p)).flatten())
+            .collect();
         let prep = Prepared::<T> {
             plants: batch.plants.iter().map(|s| Sys::new(batch, s)).collect(),
             structured,
-            mdfs: batch.mdfs.iter().map(|s| Routed::new(batch, s)).collect(),
-            ctrls: batch.ctrls.iter().map(|s| Routed::new(batch, s)).collect(),
+            mdfs: batch.mdfs.iter().map(|s| Routed::new(batch, s, self.structured)).collect(),
+            ctrls: batch.ctrls.iter().map(|s| Routed::new(batch, s, self.structured)).collect(),
             flush: self.flush,
         };
         // Blocks: runs sorted by mass trajectory (stable, so deterministic), chunked.

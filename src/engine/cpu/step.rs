@@ -4,7 +4,7 @@
 //! `ctrl_command`, `dominant_case`, `evaluate_and_switch`, `finish`; `tip_mass_at` and
 //! `grid_weight` live in `crate::trajectory`), so the two read side by side.
 
-use super::{tip_mass_at, Prepared, Real, RunHistory, Structured, Sys};
+use super::{tip_mass_at, Prepared, Real, Routed, RunHistory, Structured, Sys};
 use crate::engine::batch::{mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT};
 use crate::engine::evaluator::{Detector, Evaluator, Switching};
 use crate::engine::noise::{gauss, STREAM_SENSOR, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
@@ -20,10 +20,7 @@ pub(super) type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 pub(super) fn flush_tiny<T: Real>(m: &mut DMatrix<T>, on: bool) {
     let t = T::FLUSH_BELOW;
     if on {
-        // A branch-free select over the contiguous storage (vectorises).
-        for v in m.as_mut_slice() {
-            *v = if v.abs() < t { T::zero() } else { *v };
-        }
+        T::flush(m.as_mut_slice(), t);
     }
 }
 
@@ -66,14 +63,23 @@ impl<T: Real> SubState<T> {
         }
     }
     /// Output from the current state and input: out = C x + D inp.
-    fn output(&mut self, s: &Sys<T>) {
-        mul(&mut self.out, &s.c, &self.x);
-        mul_add(&mut self.out, &s.d, &self.inp);
+    fn output(&mut self, s: &Routed<T>) {
+        let (c, d) = match &s.fast {
+            Some(f) => (&f.c, &f.d),
+            None => (&s.sys.c, &s.sys.d),
+        };
+        mul(&mut self.out, c, &self.x);
+        mul_add(&mut self.out, d, &self.inp);
     }
     /// State update x = A x + B inp.
-    fn advance(&mut self, s: &Sys<T>, flush: bool) {
-        mul(&mut self.xn, &s.a, &self.x);
-        mul_add(&mut self.xn, &s.b, &self.inp);
+    fn advance(&mut self, s: &Routed<T>, flush: bool) {
+        match &s.fast {
+            Some(f) => f.advance(&mut self.xn, &self.x, &self.inp),
+            None => {
+                mul(&mut self.xn, &s.sys.a, &self.x);
+                mul_add(&mut self.xn, &s.sys.b, &self.inp);
+            }
+        }
         std::mem::swap(&mut self.x, &mut self.xn);
         flush_tiny(&mut self.x, flush);
     }
@@ -409,7 +415,7 @@ impl<'a, T: Real> Block<'a, T> {
             let cr = &self.prep.ctrls[i];
             if k.is_multiple_of(cr.sys.every) {
                 gather(&mut cs.inp, &self.y, &cr.inputs);
-                cs.output(&cr.sys);
+                cs.output(cr);
             }
         }
     }
@@ -529,11 +535,11 @@ impl<'a, T: Real> Block<'a, T> {
             let q = &self.prep.mdfs[i];
             if k.is_multiple_of(q.sys.every) {
                 gather(&mut qs.inp, &self.sig, &q.inputs);
-                qs.output(&q.sys);
+                qs.output(q);
                 for c in 0..nb {
                     self.r_now[c][i] = qs.out[(0, c)].f64();
                 }
-                qs.advance(&q.sys, self.prep.flush);
+                qs.advance(q, self.prep.flush);
             }
         }
         let k_detect = self.batch.header.k_detect as usize;
@@ -586,7 +592,7 @@ impl<'a, T: Real> Block<'a, T> {
             let cr = &self.prep.ctrls[i];
             if k.is_multiple_of(cr.sys.every) {
                 gather(&mut cs.inp, &self.y, &cr.inputs);
-                cs.advance(&cr.sys, self.prep.flush);
+                cs.advance(cr, self.prep.flush);
             }
         }
         for c in 0..self.runs.len() {
