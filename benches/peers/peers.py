@@ -32,7 +32,8 @@ def parse_args():
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--t-gust", type=float, default=0.0)
     ap.add_argument("--engine-csv", help="the engine's scenarios.csv of the same grid")
-    ap.add_argument("--engine-run-json", help="the engine's run.json (for the speed ratio)")
+    ap.add_argument("--engine-run-json", action="append", default=[],
+                    help="an engine run.json (for the speed ratio; repeat for several engine runs)")
     ap.add_argument("--repeat", type=int, default=2, help="timed repetitions (best kept)")
     return ap.parse_args()
 
@@ -208,11 +209,11 @@ def main():
         print(f"peaks against the engine: worst relative difference {worst:.2e} (tolerance {tol:g})")
         if worst > tol:
             sys.exit("peer and engine disagree: not the same work")
-    if args.engine_run_json:
-        info = json.load(open(args.engine_run_json))
+    for path in args.engine_run_json:
+        info = json.load(open(path))
         print(f"engine/peer speed ratio: {info['scenario_steps_per_s'] / rate:.2f} "
               f"(engine {info['scenario_steps_per_s']:.3e} scenario-steps/s, {info['precision']}, "
-              f"{info['threads']} threads)")
+              f"{info['threads']} threads, {path})")
 
 
 if __name__ == "__main__":

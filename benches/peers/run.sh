@@ -15,17 +15,21 @@ printf '[excitation]\nu_ail_step_deg = 0.0\nt_step_s = 0.0\n' > "$W/no-excitatio
 export OMP_NUM_THREADS=$THREADS OPENBLAS_NUM_THREADS=$THREADS MKL_NUM_THREADS=$THREADS
 export XLA_FLAGS="--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads=$THREADS"
 for prec in f64 f32; do
-  $SW --model "$W/plant.json" --scenario "$W/no-excitation.toml" --hgust "$HGUST" --amplitude "$AMP" --controller open-loop \
-    --t-gust 0 --duration 10 --backend cpu --precision $prec --threads "$THREADS" --quiet --out "$W/engine_$prec"
-  python3 - "$W/engine_$prec/run.json" <<'PYEOF'
+  # The engine twice: its default (block-diagonal plant) and --dense (the peers' dense work).
+  for real in block-diagonal dense; do
+    flag=""; [ $real = dense ] && flag="--dense"
+    $SW --model "$W/plant.json" --scenario "$W/no-excitation.toml" --hgust "$HGUST" --amplitude "$AMP" --controller open-loop \
+      --t-gust 0 --duration 10 --backend cpu --precision $prec --threads "$THREADS" --quiet $flag --out "$W/engine_${prec}_$real"
+    python3 - "$W/engine_${prec}_$real/run.json" $real <<'PYEOF'
 import json, sys
 i = json.load(open(sys.argv[1]))
-print(f"engine {i['precision']}: {i['n_runs']} runs x {i['steps']} steps in {i['wall_time_s']:.2f} s = {i['scenario_steps_per_s']:.3e} scenario-steps/s, {i['threads']} threads")
+print(f"engine {i['precision']} ({sys.argv[2]} plant): {i['n_runs']} runs x {i['steps']} steps in {i['wall_time_s']:.2f} s = {i['scenario_steps_per_s']:.3e} scenario-steps/s, {i['threads']} threads")
 PYEOF
+  done
   for impl in numpy jax; do
     $PY benches/peers/peers.py --bundle "$W/plant.json" --impl $impl --precision $prec \
-      --hgust "$HGUST" --amplitude "$AMP" --engine-csv "$W/engine_$prec/scenarios.csv" \
-      --engine-run-json "$W/engine_$prec/run.json"
+      --hgust "$HGUST" --amplitude "$AMP" --engine-csv "$W/engine_${prec}_block-diagonal/scenarios.csv" \
+      --engine-run-json "$W/engine_${prec}_block-diagonal/run.json" --engine-run-json "$W/engine_${prec}_dense/run.json"
   done
 done
 rm -rf "$W"

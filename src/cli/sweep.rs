@@ -127,9 +127,13 @@ pub struct SweepArgs {
     /// Realisations (seeds 1..=N) of every scenario with noise or turbulence.
     #[arg(long, allow_hyphen_values = true)]
     pub seeds: Option<String>,
-    /// CPU backend: step constant-mass plants in the block-diagonal realisation (fewer flops, but
-    /// slower than the dense matrix products on the reference plant here: see BENCHMARKS.md).
-    #[arg(long)]
+    /// CPU backend: step every plant densely in its physical coordinates. By default constant-mass
+    /// plants are stepped in their block-diagonal realisation (the same input-output behaviour with
+    /// about a quarter of the flops; BENCHMARKS.md).
+    #[arg(long, conflicts_with = "structured")]
+    pub dense: bool,
+    /// The default (block-diagonal constant-mass plants); kept so that older command lines run.
+    #[arg(long, hide = true)]
     pub structured: bool,
     /// No progress bar and no summary table.
     #[arg(long)]
@@ -320,7 +324,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let t0 = Instant::now();
     let cpu = CpuBackend {
         threads,
-        structured: a.structured,
+        structured: !a.dense,
         ..CpuBackend::default()
     };
     let result = p.execute(&batches, &backend, &cpu, precision, &done);
