@@ -8,7 +8,7 @@
 //! (`Phi x + G v`), 2 p (n + 4) for the outputs, plus the controllers' and MDFs' dense products.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use gustsweep::engine::batch::mode;
+use gustsweep::engine::batch::RunMode;
 use gustsweep::engine::{build_batch, Batch, CpuBackend, MassSpec, RunSpec, SimSettings};
 use nalgebra::DMatrix;
 use std::time::Duration;
@@ -29,11 +29,10 @@ fn batch(n_runs: usize, n_steps: usize) -> Batch {
                 amplitude_mps: 1.0 + mi as f64 * 0.5,
                 mass: MassSpec::constant(masses[mi]),
                 mode: if r % 2 == 0 {
-                    mode::OPEN_LOOP
+                    RunMode::OpenLoop
                 } else {
-                    mode::MATCHED
+                    RunMode::Matched
                 },
-                fixed_case: 0,
                 env: Default::default(),
             }
         })
@@ -124,8 +123,7 @@ fn subnormal(c: &mut Criterion) {
                 hgust_m: 4.0 + 16.0 * i as f64 / (n_runs - 1) as f64,
                 amplitude_mps: 1.0,
                 mass: MassSpec::constant(0.3),
-                mode: mode::OPEN_LOOP,
-                fixed_case: 0,
+                mode: RunMode::OpenLoop,
                 env: Default::default(),
             })
             .collect();

@@ -6,11 +6,11 @@
 //! prints.
 
 use crate::bundle::Bundle;
-use crate::engine::batch::{mode, status, NO_CASE};
+use crate::engine::batch::NO_CASE;
 use crate::engine::Precision;
 use crate::engine::{
-    build_batch, run_backend, Backend, Batch, CpuBackend, EngineError, RunEnv, RunHistory,
-    RunOutput, RunSpec, SimSettings, UsedBackend,
+    build_batch, run_backend, Backend, Batch, CpuBackend, EngineError, RunEnv, RunHistory, RunMode,
+    RunOutput, RunSpec, RunStatus, SimSettings, UsedBackend,
 };
 use crate::error::Error;
 use crate::report::{History, RunInfo, ScenarioRow};
@@ -108,16 +108,16 @@ pub fn grid_sha256(
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The engine's mode code and fixed case of a controller mode.
-fn mode_code(m: &ControllerMode) -> (u32, usize) {
+/// The engine's mode of a controller mode.
+fn run_mode(m: &ControllerMode) -> RunMode {
     match m {
-        ControllerMode::OpenLoop => (mode::OPEN_LOOP, 0),
-        ControllerMode::Matched => (mode::MATCHED, 0),
-        ControllerMode::Mmac => (mode::MMAC, 0),
-        ControllerMode::Fixed(c) => (mode::FIXED, *c),
+        ControllerMode::OpenLoop => RunMode::OpenLoop,
+        ControllerMode::Matched => RunMode::Matched,
+        ControllerMode::Mmac => RunMode::Mmac,
+        ControllerMode::Fixed(c) => RunMode::Fixed(*c),
         // Run as `matched` on a copy of the bundle whose every case holds the robust controller
         // (see `Plan::batches`): the engines need no mode of their own for it.
-        ControllerMode::Robust => (mode::MATCHED, 0),
+        ControllerMode::Robust => RunMode::Matched,
     }
 }
 
@@ -183,7 +183,6 @@ impl Plan {
         let mut runs = Vec::with_capacity(scenarios.len() * nm);
         for (si, s) in scenarios.iter().enumerate() {
             for m in &modes {
-                let (code, fixed) = mode_code(m);
                 runs.push(PlannedRun {
                     scenario: si,
                     mode: *m,
@@ -192,8 +191,7 @@ impl Plan {
                         hgust_m: s.hgust_m,
                         amplitude_mps: s.amplitude_mps,
                         mass: s.mass.mass_spec(&case_kg),
-                        mode: code,
-                        fixed_case: fixed,
+                        mode: run_mode(m),
                         env: RunEnv {
                             seed: s.env.seed,
                             noise_scale: s.env.noise_factor,
@@ -362,7 +360,7 @@ impl Plan {
             let ol = &outputs[run.open_loop];
             let peak = o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm);
             let peak_ol = ol.wrbm_peak_pos_nm.max(ol.wrbm_peak_neg_nm);
-            let ok = o.status == status::OK && ol.status == status::OK;
+            let ok = o.run_status() == RunStatus::Ok && ol.run_status() == RunStatus::Ok;
             rows.push(ScenarioRow {
                 scenario: s.id,
                 hgust_m: s.hgust_m,
@@ -389,7 +387,7 @@ impl Plan {
                         .cloned()
                         .unwrap_or_default()
                 },
-                status: status::label(o.status).to_string(),
+                status: o.run_status(),
                 seed: s.env.seed,
                 noise_factor: s.env.noise_factor,
                 turb_sigma_mps: s.env.turb_sigma_mps,
@@ -563,10 +561,7 @@ impl Plan {
             shard: self.shard.map(|s| s.to_string()),
             wall_time_s: wall_s,
             scenario_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
-            n_flagged: rows
-                .iter()
-                .filter(|r| r.status != crate::report::STATUS_OK)
-                .count(),
+            n_flagged: rows.iter().filter(|r| r.status != RunStatus::Ok).count(),
         }
     }
 }

@@ -13,7 +13,7 @@
 //! with the smallest gain wins the argmin of Eq. 19-20 whatever the true case.
 
 use crate::bundle::{Bundle, EvaluatorParams, SwitchingParams, System};
-use crate::engine::batch::mode;
+use crate::engine::RunMode;
 use crate::engine::{
     build_batch, CpuBackend, EngineError, MassSpec, RunEnv, RunOutput, RunSpec, SensorNoise,
     SimSettings,
@@ -316,8 +316,7 @@ fn evaluate(
         hgust_m: 8.0,
         amplitude_mps: 1.0,
         mass: MassSpec::constant(kg),
-        mode: mode::MMAC,
-        fixed_case: 0,
+        mode: RunMode::Mmac,
         env,
     };
     for &kg in &case_kg {

@@ -13,10 +13,10 @@
 mod common;
 
 use common::backends::backends;
-use common::reference::{no_excitation, output_error_mdfs, peak, reference, run};
+use common::reference::{no_excitation, output_error_mmac_batch, peak, reference, run};
 use gustsweep::bundle::System;
-use gustsweep::engine::batch::{mode, status, Batch, RunOutput};
-use gustsweep::engine::{build_batch, run_backend, CpuBackend, RunSpec, SimSettings};
+use gustsweep::engine::batch::{status, Batch, RunMode, RunOutput};
+use gustsweep::engine::{build_batch, run_backend, CpuBackend};
 use std::sync::atomic::AtomicUsize;
 
 /// Runs `batch` on every backend; `check` gets the backend's name and outputs.
@@ -35,19 +35,7 @@ fn on_every_backend(batch: &Batch, check: impl Fn(&str, &[RunOutput])) {
 /// 6 s, on every backend (paper §III: the MDF of the true case has the smallest evaluated residual).
 #[test]
 fn mmac_hands_over_to_the_true_case_on_every_backend() {
-    let mut b = reference().clone();
-    output_error_mdfs(&mut b);
-    let settings = SimSettings {
-        exc_u_ail_rad: 1f64.to_radians(),
-        exc_t_s: 1.0,
-        ..no_excitation(2e-3, 7.0, 6.0)
-    };
-    let runs: Vec<RunSpec> = b
-        .cases
-        .iter()
-        .map(|c| run(8.0, c.tip_mass_kg, mode::MMAC))
-        .collect();
-    let batch = build_batch(&b, &runs, &settings).unwrap();
+    let batch = output_error_mmac_batch(7.0, 6.0);
     on_every_backend(&batch, |name, out| {
         for (i, o) in out.iter().enumerate() {
             assert_eq!(o.status, status::OK, "{name}");
@@ -72,9 +60,9 @@ fn a_destabilising_controller_is_flagged_on_every_backend() {
         c.controller = Some(System::Continuous(hot.clone()));
     }
     let runs = [
-        run(8.0, 0.45, mode::MATCHED),
-        run(8.0, 0.45, mode::OPEN_LOOP),
-        run(8.0, 0.15, mode::OPEN_LOOP),
+        run(8.0, 0.45, RunMode::Matched),
+        run(8.0, 0.45, RunMode::OpenLoop),
+        run(8.0, 0.15, RunMode::OpenLoop),
     ];
     let batch = build_batch(&b, &runs, &no_excitation(2e-3, 20.0, 0.5)).unwrap();
     on_every_backend(&batch, |name, out| {
@@ -94,9 +82,9 @@ fn a_destabilising_controller_is_flagged_on_every_backend() {
 #[test]
 fn off_grid_masses_lie_between_their_neighbours_on_every_backend() {
     let runs = [
-        run(8.0, 0.30, mode::OPEN_LOOP),
-        run(8.0, 0.3375, mode::OPEN_LOOP),
-        run(8.0, 0.375, mode::OPEN_LOOP),
+        run(8.0, 0.30, RunMode::OpenLoop),
+        run(8.0, 0.3375, RunMode::OpenLoop),
+        run(8.0, 0.375, RunMode::OpenLoop),
     ];
     let batch = build_batch(reference(), &runs, &no_excitation(2e-3, 2.0, 0.0)).unwrap();
     on_every_backend(&batch, |name, out| {
@@ -121,8 +109,8 @@ fn static_feedback_reduces_the_peak_on_every_backend() {
     }
     let mut runs = Vec::new();
     for kg in [0.45, 0.30, 0.15] {
-        runs.push(run(8.0, kg, mode::OPEN_LOOP));
-        runs.push(run(8.0, kg, mode::MATCHED));
+        runs.push(run(8.0, kg, RunMode::OpenLoop));
+        runs.push(run(8.0, kg, RunMode::Matched));
     }
     let batch = build_batch(&b, &runs, &no_excitation(2e-3, 2.0, 0.0)).unwrap();
     on_every_backend(&batch, |name, out| {

@@ -7,10 +7,10 @@
 
 mod common;
 
-use common::reference::{no_excitation, output_error_mdfs, peak, reference, run};
+use common::reference::{no_excitation, output_error_mmac_batch, peak, reference, run};
 use gustsweep::bundle::System;
-use gustsweep::engine::batch::{mode, status};
-use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec, SimSettings};
+use gustsweep::engine::batch::{status, RunMode};
+use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec};
 use gustsweep::lti::discretize::{foh_matrices, zoh_matrices};
 use gustsweep::lti::Mat;
 
@@ -27,7 +27,12 @@ fn static_tip_acceleration_feedback_reproduces_the_prototype_reductions() {
     let expected = [(0.15, 17.5), (0.30, 20.2), (0.45, 22.8)];
     let runs: Vec<RunSpec> = expected
         .iter()
-        .flat_map(|&(kg, _)| [run(8.0, kg, mode::OPEN_LOOP), run(8.0, kg, mode::MATCHED)])
+        .flat_map(|&(kg, _)| {
+            [
+                run(8.0, kg, RunMode::OpenLoop),
+                run(8.0, kg, RunMode::Matched),
+            ]
+        })
         .collect();
     let batch = build_batch(b, &runs, &no_excitation(1e-3, 2.0, 0.0)).unwrap();
     let out = CpuBackend::default()
@@ -61,7 +66,7 @@ fn wrbm_history_matches_an_independent_fine_step_simulation() {
     let b = &bundle;
     let case = &b.cases[1];
     let (dt, dur, t_gust) = (2e-3, 3.0, 0.5);
-    let runs = [run(8.0, case.tip_mass_kg, mode::MATCHED)];
+    let runs = [run(8.0, case.tip_mass_kg, RunMode::Matched)];
     let batch = build_batch(b, &runs, &no_excitation(dt, dur, t_gust)).unwrap();
     let res = CpuBackend::default().simulate::<f64>(&batch, &[0]).unwrap();
     let h = &res.histories[0];
@@ -123,19 +128,7 @@ fn wrbm_history_matches_an_independent_fine_step_simulation() {
 /// case and the mmac blend must give the matched controller's peak.
 #[test]
 fn mmac_with_output_error_filters_selects_the_true_case() {
-    let mut b = reference().clone();
-    output_error_mdfs(&mut b);
-    let sim = SimSettings {
-        exc_u_ail_rad: 1f64.to_radians(),
-        exc_t_s: 1.0,
-        ..no_excitation(2e-3, 16.0, 15.0)
-    };
-    let runs: Vec<RunSpec> = b
-        .cases
-        .iter()
-        .map(|c| run(8.0, c.tip_mass_kg, mode::MMAC))
-        .collect();
-    let batch = build_batch(&b, &runs, &sim).unwrap();
+    let batch = output_error_mmac_batch(16.0, 15.0);
     let res = CpuBackend::default().simulate::<f64>(&batch, &[1]).unwrap();
     for (i, o) in res.outputs.iter().enumerate() {
         assert_eq!(o.status, status::OK);
@@ -173,9 +166,9 @@ fn a_destabilising_controller_is_flagged_and_the_batch_goes_on() {
         c.controller = Some(System::Continuous(hot.clone()));
     }
     let runs = [
-        run(8.0, 0.45, mode::MATCHED),
-        run(8.0, 0.45, mode::OPEN_LOOP),
-        run(8.0, 0.15, mode::OPEN_LOOP),
+        run(8.0, 0.45, RunMode::Matched),
+        run(8.0, 0.45, RunMode::OpenLoop),
+        run(8.0, 0.15, RunMode::OpenLoop),
     ];
     let batch = build_batch(&b, &runs, &no_excitation(2e-3, 20.0, 0.5)).unwrap();
     let out = CpuBackend::default()
@@ -200,8 +193,8 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
     let mut runs = Vec::new();
     for h in [4.0, 10.0, 20.0] {
         for kg in [0.15, 0.3, 0.45, 0.2] {
-            runs.push(run(h, kg, mode::OPEN_LOOP));
-            runs.push(run(h, kg, mode::MATCHED));
+            runs.push(run(h, kg, RunMode::OpenLoop));
+            runs.push(run(h, kg, RunMode::Matched));
         }
     }
     runs.push(RunSpec {
@@ -211,7 +204,7 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
             t_start_s: 0.0,
             duration_s: 2.0,
         },
-        ..run(8.0, 0.45, mode::MATCHED)
+        ..run(8.0, 0.45, RunMode::Matched)
     });
     let batch = build_batch(b, &runs, &no_excitation(2e-3, 2.5, 0.5)).unwrap();
     let one = CpuBackend {
@@ -258,9 +251,9 @@ fn results_do_not_depend_on_threads_and_f32_is_close() {
 fn off_grid_masses_interpolate_between_neighbours() {
     let b = reference();
     let runs = [
-        run(8.0, 0.30, mode::OPEN_LOOP),
-        run(8.0, 0.3375, mode::OPEN_LOOP),
-        run(8.0, 0.375, mode::OPEN_LOOP),
+        run(8.0, 0.30, RunMode::OpenLoop),
+        run(8.0, 0.3375, RunMode::OpenLoop),
+        run(8.0, 0.375, RunMode::OpenLoop),
     ];
     let batch = build_batch(b, &runs, &no_excitation(2e-3, 2.0, 0.0)).unwrap();
     let out = CpuBackend::default()
@@ -300,7 +293,12 @@ fn structured_plant_agrees_with_the_dense_plant() {
     let b = reference();
     let runs: Vec<RunSpec> = [0.15, 0.3, 0.3375, 0.45]
         .iter()
-        .flat_map(|&kg| [run(6.0, kg, mode::OPEN_LOOP), run(12.0, kg, mode::MATCHED)])
+        .flat_map(|&kg| {
+            [
+                run(6.0, kg, RunMode::OpenLoop),
+                run(12.0, kg, RunMode::Matched),
+            ]
+        })
         .collect();
     let batch = build_batch(b, &runs, &no_excitation(2e-3, 2.0, 0.2)).unwrap();
     let dense = CpuBackend {
@@ -349,9 +347,9 @@ fn flushing_tiny_f64_states_changes_no_figure() {
         .iter()
         .flat_map(|&kg| {
             [
-                run(6.0, kg, mode::OPEN_LOOP),
-                run(12.0, kg, mode::MATCHED),
-                run(9.0, kg, mode::MMAC),
+                run(6.0, kg, RunMode::OpenLoop),
+                run(12.0, kg, RunMode::Matched),
+                run(9.0, kg, RunMode::Mmac),
             ]
         })
         .collect();
@@ -362,7 +360,7 @@ fn flushing_tiny_f64_states_changes_no_figure() {
             t_start_s: 2.0,
             duration_s: 4.0,
         },
-        ..run(8.0, 0.45, mode::MMAC)
+        ..run(8.0, 0.45, RunMode::Mmac)
     });
     let batch = build_batch(b, &runs, &no_excitation(2e-3, 10.0, 0.0)).unwrap();
     let all: Vec<usize> = (0..runs.len()).collect();
@@ -428,7 +426,7 @@ fn discrete_plants_run_at_their_own_sample_time() {
     bd.load_output = "az_wtl".into();
     bd.validate().unwrap();
     let (dur, t_gust, h) = (2.0, 0.2, 8.0);
-    let runs = [run(h, 0.3, mode::OPEN_LOOP)];
+    let runs = [run(h, 0.3, RunMode::OpenLoop)];
     let batch = build_batch(&bd, &runs, &no_excitation(dt, dur, t_gust)).unwrap();
     let res = CpuBackend::default().simulate::<f64>(&batch, &[0]).unwrap();
     let hist = &res.histories[0].wrbm_nm;
@@ -477,8 +475,8 @@ fn discrete_plants_run_at_their_own_sample_time() {
     b2.shared_state_basis = false;
     b2.validate().unwrap();
     let sim = no_excitation(dt, dur, t_gust);
-    assert!(build_batch(&b2, &[run(h, 0.45, mode::OPEN_LOOP)], &sim).is_ok());
-    let e = build_batch(&b2, &[run(h, 0.4, mode::OPEN_LOOP)], &sim)
+    assert!(build_batch(&b2, &[run(h, 0.45, RunMode::OpenLoop)], &sim).is_ok());
+    let e = build_batch(&b2, &[run(h, 0.4, RunMode::OpenLoop)], &sim)
         .unwrap_err()
         .to_string();
     assert!(
@@ -492,7 +490,7 @@ fn discrete_plants_run_at_their_own_sample_time() {
             t_start_s: 0.0,
             duration_s: 1.0,
         },
-        ..run(h, 0.45, mode::OPEN_LOOP)
+        ..run(h, 0.45, RunMode::OpenLoop)
     };
     let e = build_batch(&b2, &[ramp], &sim).unwrap_err().to_string();
     assert!(

@@ -13,7 +13,7 @@
 use gustsweep::bundle::{
     Bundle, DesignCase, EvaluatorParams, GridPlant, Provenance, SwitchingParams, System,
 };
-use gustsweep::engine::batch::{mode, status};
+use gustsweep::engine::batch::{status, RunMode};
 use gustsweep::engine::gpu::{GpuBackend, GpuKernel};
 use gustsweep::engine::{
     build_batch, Batch, CpuBackend, MassSpec, RunOutput, RunSpec, SimSettings,
@@ -282,17 +282,16 @@ fn settings(duration_s: f64) -> SimSettings {
     }
 }
 
-fn runs(masses: &[MassSpec], modes: &[(u32, usize)], gusts: &[(f64, f64)]) -> Vec<RunSpec> {
+fn runs(masses: &[MassSpec], modes: &[RunMode], gusts: &[(f64, f64)]) -> Vec<RunSpec> {
     let mut v = Vec::new();
     for &mass in masses {
-        for &(mode, fixed_case) in modes {
+        for &mode in modes {
             for &(hgust_m, amplitude_mps) in gusts {
                 v.push(RunSpec {
                     hgust_m,
                     amplitude_mps,
                     mass,
                     mode,
-                    fixed_case,
                     env: Default::default(),
                 });
             }
@@ -301,11 +300,11 @@ fn runs(masses: &[MassSpec], modes: &[(u32, usize)], gusts: &[(f64, f64)]) -> Ve
     v
 }
 
-const ALL_MODES: [(u32, usize); 4] = [
-    (mode::OPEN_LOOP, 0),
-    (mode::MATCHED, 0),
-    (mode::MMAC, 0),
-    (mode::FIXED, 2),
+const ALL_MODES: [RunMode; 4] = [
+    RunMode::OpenLoop,
+    RunMode::Matched,
+    RunMode::Mmac,
+    RunMode::Fixed(2),
 ];
 
 fn ramp(from: f64, to: f64, t0: f64, dur: f64) -> MassSpec {
@@ -434,7 +433,7 @@ fn long_batch_with_ramps_and_switching_agrees() {
             o.wrbm_peak_pos_nm > 0.0 && o.wrbm_peak_neg_nm > 0.0,
             "run {i}"
         );
-        if rs.mode == mode::MMAC && rs.mass.duration_s == 0.0 {
+        if rs.mode == RunMode::Mmac && rs.mass.duration_s == 0.0 {
             let want = if rs.mass.from_kg == 0.18 { 2 } else { 1 };
             assert_eq!(o.case_at_gust, want, "run {i}: MMAC selection");
         }
@@ -457,7 +456,7 @@ fn saturation_and_multirate_agree() {
     let masses = [MassSpec::constant(0.30), ramp(0.40, 0.20, 3.0, 10.0)];
     let r = runs(
         &masses,
-        &[(mode::OPEN_LOOP, 0), (mode::MATCHED, 0), (mode::MMAC, 0)],
+        &[RunMode::OpenLoop, RunMode::Matched, RunMode::Mmac],
         &[(10.0, 4.0)],
     );
     let batch = build_batch(&b, &r, &sim).expect("batch");
@@ -501,7 +500,7 @@ fn diverging_run_agrees() {
     let sim = settings(12.0);
     let r = runs(
         &[MassSpec::constant(0.30)],
-        &[(mode::OPEN_LOOP, 0), (mode::MATCHED, 0), (mode::FIXED, 2)],
+        &[RunMode::OpenLoop, RunMode::Matched, RunMode::Fixed(2)],
         &[(8.0, 1.0)],
     );
     let batch = build_batch(&b, &r, &sim).expect("batch");
@@ -615,10 +614,10 @@ fn reference_size_timing() {
         ..settings(seconds)
     };
     let modes = [
-        (mode::OPEN_LOOP, 0),
-        (mode::MATCHED, 0),
-        (mode::MMAC, 0),
-        (mode::FIXED, 2),
+        RunMode::OpenLoop,
+        RunMode::Matched,
+        RunMode::Mmac,
+        RunMode::Fixed(2),
     ];
     let r: Vec<RunSpec> = (0..n_runs)
         .map(|i| RunSpec {
@@ -629,8 +628,7 @@ fn reference_size_timing() {
             } else {
                 ramp(0.45, 0.15, 0.0, 4.0)
             },
-            mode: modes[i % 4].0,
-            fixed_case: modes[i % 4].1,
+            mode: modes[i % 4],
             env: Default::default(),
         })
         .collect();

@@ -7,7 +7,7 @@
 
 use gustsweep::bundle::{Bundle, System};
 use gustsweep::detect::{self, DetectOptions};
-use gustsweep::engine::batch::mode;
+use gustsweep::engine::batch::RunMode;
 use gustsweep::engine::build::discretise_plant;
 use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec, SimSettings};
 use gustsweep::lti::norms::hinf_norm;
@@ -215,8 +215,7 @@ fn engine_residuals(bundle: &Bundle, structured: bool, f32_steps: bool) -> Vec<V
             hgust_m: 8.0,
             amplitude_mps: 2.0,
             mass: MassSpec::constant(bundle.cases[i].tip_mass_kg),
-            mode: mode::FIXED,
-            fixed_case: (i + 1) % 3,
+            mode: RunMode::Fixed((i + 1) % 3),
             env: Default::default(),
         })
         .collect();

@@ -15,11 +15,11 @@ use common::bin::sweep;
 
 use common::backends::backends;
 use common::reference::{no_excitation, reference, run};
-use gustsweep::engine::batch::{mode, Batch, RunOutput};
+use gustsweep::engine::batch::{Batch, RunMode, RunOutput};
 use gustsweep::engine::{build_batch, run_backend, CpuBackend, RunEnv, RunSpec, SimSettings};
 use std::sync::atomic::AtomicUsize;
 
-fn noisy(h: f64, kg: f64, m: u32, seed: u32, noise: f64, sigma: f64) -> RunSpec {
+fn noisy(h: f64, kg: f64, m: RunMode, seed: u32, noise: f64, sigma: f64) -> RunSpec {
     RunSpec {
         env: RunEnv {
             seed,
@@ -50,7 +50,7 @@ fn noisy_turbulent_closed_loops_agree_on_every_backend() {
     let b = reference();
     let mut runs = Vec::new();
     for seed in [1, 2] {
-        for m in [mode::OPEN_LOOP, mode::MATCHED, mode::MMAC] {
+        for m in [RunMode::OpenLoop, RunMode::Matched, RunMode::Mmac] {
             runs.push(noisy(8.0, 0.3, m, seed, 1.0, 1.0));
         }
     }
@@ -100,7 +100,7 @@ fn noisy_turbulent_closed_loops_agree_on_every_backend() {
 fn a_realisation_depends_only_on_its_seed() {
     let b = reference();
     let runs: Vec<RunSpec> = (1..=6)
-        .map(|s| noisy(8.0, 0.3, mode::MATCHED, s, 1.0, 0.5))
+        .map(|s| noisy(8.0, 0.3, RunMode::Matched, s, 1.0, 0.5))
         .collect();
     let s = sim(4.0, 2.0);
     let all = cpu64(&build_batch(b, &runs, &s).unwrap());
@@ -125,7 +125,10 @@ fn noise_enters_the_loop_but_not_the_reported_load() {
     let quiet = cpu64(
         &build_batch(
             b,
-            &[run(8.0, 0.3, mode::OPEN_LOOP), run(8.0, 0.3, mode::MATCHED)],
+            &[
+                run(8.0, 0.3, RunMode::OpenLoop),
+                run(8.0, 0.3, RunMode::Matched),
+            ],
             &s,
         )
         .unwrap(),
@@ -134,8 +137,8 @@ fn noise_enters_the_loop_but_not_the_reported_load() {
         &build_batch(
             b,
             &[
-                noisy(8.0, 0.3, mode::OPEN_LOOP, 3, 10.0, 0.0),
-                noisy(8.0, 0.3, mode::MATCHED, 3, 10.0, 0.0),
+                noisy(8.0, 0.3, RunMode::OpenLoop, 3, 10.0, 0.0),
+                noisy(8.0, 0.3, RunMode::Matched, 3, 10.0, 0.0),
             ],
             &s,
         )
@@ -148,13 +151,13 @@ fn noise_enters_the_loop_but_not_the_reported_load() {
     // Bad levels are refused.
     let mut bad = s.clone();
     bad.noise.std.push(("wrbm".into(), 1.0));
-    let e = build_batch(b, &[noisy(8.0, 0.3, mode::MATCHED, 1, 1.0, 0.0)], &bad)
+    let e = build_batch(b, &[noisy(8.0, 0.3, RunMode::Matched, 1, 1.0, 0.0)], &bad)
         .unwrap_err()
         .to_string();
     assert!(e.contains("the load"), "{e}");
     let mut bad = s.clone();
     bad.noise.std = vec![("az_tip".into(), 1.0)];
-    let e = build_batch(b, &[noisy(8.0, 0.3, mode::MATCHED, 1, 1.0, 0.0)], &bad)
+    let e = build_batch(b, &[noisy(8.0, 0.3, RunMode::Matched, 1, 1.0, 0.0)], &bad)
         .unwrap_err()
         .to_string();
     assert!(e.contains("'az_tip', which is not a plant output"), "{e}");
@@ -185,7 +188,7 @@ fn simulated_turbulence_rms_matches_the_frequency_domain_value() {
         .unwrap();
     let closed = gustsweep::synth::gla::closed_loop_full(&plant, k).unwrap();
     let vk = gustsweep::turbulence::VonKarman::new(sigma, l).unwrap();
-    for (m, sys) in [(mode::OPEN_LOOP, &plant), (mode::MATCHED, &closed)] {
+    for (m, sys) in [(RunMode::OpenLoop, &plant), (RunMode::Matched, &closed)] {
         let runs: Vec<RunSpec> = (1..=64)
             .map(|s| RunSpec {
                 amplitude_mps: 0.0,
@@ -203,12 +206,12 @@ fn simulated_turbulence_rms_matches_the_frequency_domain_value() {
             .unwrap();
         let want = rms * rms;
         eprintln!(
-            "turbulence sigma {sigma} m/s L {l} m, 300 g, mode {m}: simulated mean square {mean:.1} +- {se:.1} (N m)^2 (rms {:.2} N m) over {n} realisations, frequency domain {want:.1} (rms {rms:.2} N m)",
+            "turbulence sigma {sigma} m/s L {l} m, 300 g, mode {m:?}: simulated mean square {mean:.1} +- {se:.1} (N m)^2 (rms {:.2} N m) over {n} realisations, frequency domain {want:.1} (rms {rms:.2} N m)",
             mean.sqrt()
         );
         assert!(
             (mean - want).abs() <= 4.0 * se,
-            "mode {m}: simulated {mean:.2} +- {se:.2} vs {want:.2}"
+            "mode {m:?}: simulated {mean:.2} +- {se:.2} vs {want:.2}"
         );
         assert!(se < 0.1 * want, "too few realisations: se {se} vs {want}");
     }
@@ -316,8 +319,8 @@ fn detection_counters_match_a_recount_from_the_histories() {
     s.exc_u_ail_rad = 1f64.to_radians();
     s.exc_t_s = 1.0;
     let runs = [
-        noisy(8.0, 0.3, mode::MMAC, 5, 0.01, 0.0),
-        noisy(8.0, 0.15, mode::MMAC, 6, 0.01, 0.0),
+        noisy(8.0, 0.3, RunMode::Mmac, 5, 0.01, 0.0),
+        noisy(8.0, 0.15, RunMode::Mmac, 6, 0.01, 0.0),
     ];
     let batch = build_batch(b, &runs, &s).unwrap();
     let res = CpuBackend::default()

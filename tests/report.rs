@@ -4,7 +4,7 @@
 
 use gustsweep::report::{
     envelopes, merge, read_run_json, read_scenarios_csv, summary_table, write_results, EnvelopeRow,
-    History, RunInfo, ScenarioRow, OPEN_LOOP, STATUS_OK,
+    History, RunInfo, RunStatus, ScenarioRow, OPEN_LOOP,
 };
 use gustsweep::scenario::{
     expand, shard, AmplitudeSpec, ControllerMode, MassTrajectory, Scenario, SweepSpec,
@@ -89,9 +89,9 @@ fn rows_for(scenarios: &[Scenario]) -> Vec<ScenarioRow> {
                     l[gustsweep::scenario::nearest_case(m, &[0.45, 0.3, 0.15])].clone()
                 },
                 status: if diverged {
-                    "diverged".into()
+                    RunStatus::Diverged
                 } else {
-                    STATUS_OK.into()
+                    RunStatus::Ok
                 },
                 seed: 0,
                 noise_factor: 0.0,
@@ -190,7 +190,7 @@ fn envelope_matches_a_direct_computation() {
                     && r.controller == e.controller
             })
             .collect();
-        let ok: Vec<&&ScenarioRow> = group.iter().filter(|r| r.status == STATUS_OK).collect();
+        let ok: Vec<&&ScenarioRow> = group.iter().filter(|r| r.status == RunStatus::Ok).collect();
         let cl = ok
             .iter()
             .map(|r| r.wrbm_peak_nm)

@@ -4,8 +4,8 @@
 
 use super::{DetectError, DetectOptions};
 use crate::bundle::{Bundle, EvaluatorParams, SwitchingParams};
-use crate::engine::batch::mode;
 use crate::engine::evaluator::{select_by, Detector, Evaluator, Switching};
+use crate::engine::RunMode;
 use crate::engine::{build_batch, CpuBackend, MassSpec, RunHistory, RunSpec, SimSettings};
 use crate::trajectory::nearest_case;
 
@@ -185,8 +185,7 @@ pub fn fig10_histories(
             hgust_m: 10.0,
             amplitude_mps: 0.0,
             mass: MassSpec::constant(c.tip_mass_kg),
-            mode: mode::OPEN_LOOP,
-            fixed_case: 0,
+            mode: RunMode::OpenLoop,
             env: Default::default(),
         })
         .collect();

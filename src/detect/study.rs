@@ -5,7 +5,7 @@ use super::history::{history_of, metrics, run_histories, with_params};
 use super::noise::superpose_noise;
 use super::{DetectError, DetectOptions, DetectionHistory, DetectionMetrics, SensorNoise};
 use crate::bundle::Bundle;
-use crate::engine::batch::mode;
+use crate::engine::RunMode;
 use crate::engine::{MassSpec, RunHistory, RunSpec, SimSettings};
 use crate::synth::mdf::MdfOptions;
 
@@ -246,8 +246,7 @@ fn simulate_conditions(
                     hgust_m: h,
                     amplitude_mps: a,
                     mass: c.mass,
-                    mode: mode::OPEN_LOOP,
-                    fixed_case: 0,
+                    mode: RunMode::OpenLoop,
                     env: Default::default(),
                 }
             })

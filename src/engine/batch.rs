@@ -15,6 +15,7 @@
 //! `y[k] = C x[k] + D [u_ail; u_rud; w[k]; 0]`.
 
 use bytemuck::{Pod, Zeroable};
+use serde::{Deserialize, Serialize};
 
 /// Where one discrete system's matrices are in [`Batch::data`] (row-major), and its rate.
 #[repr(C)]
@@ -53,7 +54,42 @@ pub struct RoutedSys {
     pub out_route: u32,
 }
 
-/// Controller mode of a run (DESIGN.md §3).
+/// Controller mode of a run (DESIGN.md §3), as its callers name it: [`RunMode::code`] is its
+/// [`mode`] code in [`RunParams::mode`] and [`RunMode::fixed_case`] the case of
+/// [`RunParams::fixed_case`], the one place where the enum meets the Pod layout.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum RunMode {
+    /// No GLA controller.
+    OpenLoop,
+    /// The controller of the design case nearest the tip mass at the gust, no switching.
+    Matched,
+    /// Model detection and switching: `u = sum_i s_i u_i`.
+    Mmac,
+    /// The controller of this design case (0-based) whatever the mass.
+    Fixed(usize),
+}
+
+impl RunMode {
+    /// Its code in [`RunParams::mode`].
+    pub fn code(self) -> u32 {
+        match self {
+            RunMode::OpenLoop => mode::OPEN_LOOP,
+            RunMode::Matched => mode::MATCHED,
+            RunMode::Mmac => mode::MMAC,
+            RunMode::Fixed(_) => mode::FIXED,
+        }
+    }
+
+    /// The case of [`RunParams::fixed_case`]: the fixed one, 0 for the other modes (unused there).
+    pub fn fixed_case(self) -> usize {
+        match self {
+            RunMode::Fixed(c) => c,
+            _ => 0,
+        }
+    }
+}
+
+/// Codes of [`RunMode`] in the Pod layout (`RunParams::mode`, the CPU twin and step.wgsl).
 pub mod mode {
     /// No GLA controller.
     pub const OPEN_LOOP: u32 = 0;
@@ -65,7 +101,50 @@ pub mod mode {
     pub const FIXED: u32 = 3;
 }
 
-/// Outcome of a run.
+/// Outcome of a run, as result files name it (`ok`, `diverged`, `unstable`):
+/// [`RunStatus::from_code`] reads the [`status`] code of [`RunOutput::status`].
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    /// Completed, finite, bounded.
+    Ok,
+    /// Non-finite or exploding values: the run was stopped and flagged.
+    Diverged,
+    /// Completed, but the (constant-mass, non-switching) closed loop has an unstable eigenvalue.
+    Unstable,
+    /// A code no backend writes (kept so that a corrupted output is flagged, not trusted).
+    Unknown,
+}
+
+impl RunStatus {
+    /// The status of a [`status`] code.
+    pub fn from_code(code: u32) -> Self {
+        match code {
+            status::OK => RunStatus::Ok,
+            status::DIVERGED => RunStatus::Diverged,
+            status::UNSTABLE => RunStatus::Unstable,
+            _ => RunStatus::Unknown,
+        }
+    }
+
+    /// Name written in result files.
+    pub fn label(self) -> &'static str {
+        match self {
+            RunStatus::Ok => "ok",
+            RunStatus::Diverged => "diverged",
+            RunStatus::Unstable => "unstable",
+            RunStatus::Unknown => "unknown",
+        }
+    }
+}
+
+impl std::fmt::Display for RunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// Codes of [`RunStatus`] in the Pod layout (`RunOutput::status`, the CPU twin and step.wgsl).
 pub mod status {
     /// Completed, finite, bounded.
     pub const OK: u32 = 0;
@@ -73,16 +152,6 @@ pub mod status {
     pub const DIVERGED: u32 = 1;
     /// Completed, but the (constant-mass, non-switching) closed loop has an unstable eigenvalue.
     pub const UNSTABLE: u32 = 2;
-
-    /// Name written in result files.
-    pub fn label(s: u32) -> &'static str {
-        match s {
-            OK => "ok",
-            DIVERGED => "diverged",
-            UNSTABLE => "unstable",
-            _ => "unknown",
-        }
-    }
 }
 
 /// Sentinel for "no plant slot" (a mass ramp interpolates on the grid instead).
@@ -192,7 +261,7 @@ pub struct RunParams {
     pub noise_scale: f64,
     /// Turbulence intensity sigma [m/s] (0: none).
     pub turb_sigma_mps: f64,
-    /// Controller mode (see [`mode`]).
+    /// Controller mode (see [`mode`]; [`RunMode::code`]).
     pub mode: u32,
     /// Controller used by `matched` (the design case nearest the tip mass at the gust).
     pub true_case: u32,
@@ -226,12 +295,19 @@ pub struct RunOutput {
     pub wrbm_rms_nm: f64,
     /// Case whose controller dominates at the gust start (largest s_i for mmac), or [`NO_CASE`].
     pub case_at_gust: u32,
-    /// See [`status`].
+    /// See [`status`] ([`RunOutput::run_status`] reads it).
     pub status: u32,
     /// Changes of the selection `s*` (argmin of the evaluated residuals) in the detection window.
     pub n_switches: u32,
     /// Steps of the detection window in which `s*` is the true case (the one `matched` uses).
     pub n_correct: u32,
+}
+
+impl RunOutput {
+    /// The outcome of the run.
+    pub fn run_status(&self) -> RunStatus {
+        RunStatus::from_code(self.status)
+    }
 }
 
 /// All systems and runs of a sweep. Built once (f64, on the host) by [`super::build::build_batch`].

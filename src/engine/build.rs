@@ -1,7 +1,7 @@
 //! Builds a [`Batch`] from a bundle and a list of runs: every system is discretised once, in f64,
 //! exactly (ZOH on commands, FOH on the gust: NOTE.md §6), and every run is turned into Pod parameters.
 
-use super::batch::{mode, Batch, BatchHeader, RoutedSys, RunParams, SysDesc, NO_CASE, NO_SLOT};
+use super::batch::{Batch, BatchHeader, RoutedSys, RunMode, RunParams, SysDesc, NO_CASE, NO_SLOT};
 use super::evaluator::{Evaluator, Switching};
 use super::EngineError;
 use crate::bundle::{Bundle, System};
@@ -29,10 +29,8 @@ pub struct RunSpec {
     pub amplitude_mps: f64,
     /// Tip-mass trajectory.
     pub mass: MassSpec,
-    /// Controller mode (see [`super::batch::mode`]).
-    pub mode: u32,
-    /// Case for `fixed` mode (0-based).
-    pub fixed_case: usize,
+    /// Controller mode (with the case of `fixed`).
+    pub mode: RunMode,
     /// Sensor noise and turbulence.
     pub env: RunEnv,
 }
@@ -446,22 +444,24 @@ fn run_params(
     let mut cl_cache: Vec<((u32, usize), bool)> = Vec::new();
     let mut params = Vec::with_capacity(runs.len());
     for (ri, r) in runs.iter().enumerate() {
-        let needs_ctrl = r.mode != mode::OPEN_LOOP;
+        let needs_ctrl = r.mode != RunMode::OpenLoop;
         if needs_ctrl && !has_ctrl {
             return Err(EngineError::Run(
                 "this bundle has no GLA controllers: only the open-loop mode can run".into(),
             ));
         }
-        if r.mode == mode::MMAC && !has_mdf {
+        if r.mode == RunMode::Mmac && !has_mdf {
             return Err(EngineError::Run(
                 "this bundle has no model detection filters: mode mmac cannot run".into(),
             ));
         }
-        if r.mode == mode::FIXED && r.fixed_case >= nc {
-            return Err(EngineError::Run(format!(
-                "fixed:{} names no design case",
-                r.fixed_case + 1
-            )));
+        if let RunMode::Fixed(c) = r.mode {
+            if c >= nc {
+                return Err(EngineError::Run(format!(
+                    "fixed:{} names no design case",
+                    c + 1
+                )));
+            }
         }
         let m_gust = r.mass.at(t_gust);
         // The design case nearest the tip mass at the gust (`matched`; the first on a tie).
@@ -477,9 +477,9 @@ fn run_params(
         let slot = run_slot[ri];
         let mut unstable = 0;
         let case = match r.mode {
-            mode::MATCHED => Some(true_case as usize),
-            mode::FIXED => Some(r.fixed_case),
-            _ => None,
+            RunMode::Matched => Some(true_case as usize),
+            RunMode::Fixed(c) => Some(c),
+            RunMode::OpenLoop | RunMode::Mmac => None,
         };
         if let (Some(ci), true) = (case, slot != NO_SLOT) {
             let key = (slot, ci);
@@ -516,9 +516,9 @@ fn run_params(
             rate_limit_rad_s: sim.rate_limit_rad_s.unwrap_or(-1.0),
             noise_scale: r.env.noise_scale,
             turb_sigma_mps: r.env.turb_sigma_mps,
-            mode: r.mode,
+            mode: r.mode.code(),
             true_case,
-            fixed_case: u32_of(r.fixed_case, "fixed case")?,
+            fixed_case: u32_of(r.mode.fixed_case(), "fixed case")?,
             slot,
             k_gust,
             unstable,

@@ -13,7 +13,7 @@ pub mod evaluator;
 pub mod gpu;
 pub mod noise;
 
-pub use batch::{Batch, RunOutput, RunParams};
+pub use batch::{Batch, RunMode, RunOutput, RunParams, RunStatus};
 pub use build::{build_batch, MassSpec, RunEnv, RunSpec, SensorNoise, SimSettings};
 pub use cpu::{CpuBackend, CpuResult, Real, RunHistory};
 

@@ -1,6 +1,6 @@
 //! Canonical row order and the WRBM envelopes over the swept gust half-lengths.
 
-use super::{EnvelopeRow, ReportError, ScenarioRow, OPEN_LOOP, STATUS_OK};
+use super::{EnvelopeRow, ReportError, RunStatus, ScenarioRow, OPEN_LOOP};
 
 /// Controller labels in run order: `open-loop` first, then the order of first appearance when the
 /// rows are taken by scenario id.
@@ -45,7 +45,7 @@ pub(super) fn check_unique(rows: &[ScenarioRow]) -> Result<(), ReportError> {
 }
 
 pub(super) fn usable(r: &ScenarioRow) -> bool {
-    r.status == STATUS_OK && r.wrbm_peak_nm.is_finite() && r.wrbm_peak_ol_nm.is_finite()
+    r.status == RunStatus::Ok && r.wrbm_peak_nm.is_finite() && r.wrbm_peak_ol_nm.is_finite()
 }
 
 /// Group key of the envelopes: mass trajectory, amplitude, controller, and the environment (noise
@@ -193,7 +193,7 @@ mod tests {
             wrbm_peak_ol_nm: ol,
             reduction_pct: 100.0 * (1.0 - peak / ol),
             case_selected_at_gust: String::new(),
-            status: STATUS_OK.into(),
+            status: RunStatus::Ok,
             seed: 0,
             noise_factor: 0.0,
             turb_sigma_mps: 0.0,
@@ -224,7 +224,7 @@ mod tests {
         assert_eq!((m.wrbm_env_cl_nm, m.hgust_crit_cl_m), (240.0, 8.0));
         assert!((m.reduction_pct - 100.0 * (1.0 - 240.0 / 271.0)).abs() < 1e-12);
         // A flagged row is left out and counted.
-        rows[2].status = "diverged".into(); // scenario 1 matched
+        rows[2].status = RunStatus::Diverged; // scenario 1 matched
         rows[2].wrbm_peak_nm = f64::NAN;
         let e = envelopes(&rows);
         assert_eq!((e[1].n_hgust, e[1].n_flagged), (2, 1));

@@ -18,8 +18,8 @@
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Status of a run that finished normally; any other status excludes the row from the envelopes.
-pub const STATUS_OK: &str = "ok";
+/// Outcome of a run (the `status` column); any status but `ok` excludes the row from the envelopes.
+pub use crate::engine::RunStatus;
 
 /// Label of the open-loop reference mode.
 pub const OPEN_LOOP: &str = "open-loop";
@@ -139,7 +139,7 @@ pub struct ScenarioRow {
     /// Label of the case whose controller dominates at the gust start (empty for open loop).
     pub case_selected_at_gust: String,
     /// `ok`, `diverged`, `unstable`, ...
-    pub status: String,
+    pub status: RunStatus,
     /// Seed of the noise and turbulence realisation (0 without either).
     #[serde(default)]
     pub seed: u32,

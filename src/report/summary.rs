@@ -2,7 +2,7 @@
 
 use super::envelope::controller_order;
 use super::plot::amp_title;
-use super::{EnvelopeRow, ScenarioRow, STATUS_OK};
+use super::{EnvelopeRow, RunStatus, ScenarioRow};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 
@@ -79,7 +79,7 @@ pub fn summary_table(
         .iter()
         .filter(|m| rows.iter().any(|r| &r.controller == *m))
         .collect();
-    let flagged = rows.iter().filter(|r| r.status != STATUS_OK).count();
+    let flagged = rows.iter().filter(|r| r.status != RunStatus::Ok).count();
     let mut out = format!(
         "{n_scen} scenarios x {} modes = {} runs, {flagged} flagged (status not ok)\n",
         modes.len(),

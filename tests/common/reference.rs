@@ -2,7 +2,7 @@
 //! tests/backends.rs).
 
 use gustsweep::bundle::{Bundle, System};
-use gustsweep::engine::{MassSpec, RunOutput, RunSpec, SimSettings};
+use gustsweep::engine::{build_batch, Batch, MassSpec, RunMode, RunOutput, RunSpec, SimSettings};
 use gustsweep::lti::{Continuous, Mat, StateSpace};
 use std::sync::OnceLock;
 
@@ -27,13 +27,12 @@ pub fn no_excitation(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
 }
 
 /// A 1 m/s gust of half-length `h` [m] at a constant tip mass `kg` in mode `m`.
-pub fn run(h: f64, kg: f64, m: u32) -> RunSpec {
+pub fn run(h: f64, kg: f64, m: RunMode) -> RunSpec {
     RunSpec {
         hgust_m: h,
         amplitude_mps: 1.0,
         mass: MassSpec::constant(kg),
         mode: m,
-        fixed_case: 0,
         env: Default::default(),
     }
 }
@@ -41,6 +40,25 @@ pub fn run(h: f64, kg: f64, m: u32) -> RunSpec {
 /// The larger of the two signed WRBM peaks [N m].
 pub fn peak(o: &RunOutput) -> f64 {
     o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm)
+}
+
+/// The reference bundle with [`output_error_mdfs`], one mmac run per case at its own mass (a 1 m/s
+/// gust of H = 8 m at `t_gust`), and the 1 deg aileron step at 1 s: the batch whose detection must
+/// settle on the true case (tests/engine.rs, tests/backends.rs).
+pub fn output_error_mmac_batch(duration: f64, t_gust: f64) -> Batch {
+    let mut b = reference().clone();
+    output_error_mdfs(&mut b);
+    let settings = SimSettings {
+        exc_u_ail_rad: 1f64.to_radians(),
+        exc_t_s: 1.0,
+        ..no_excitation(2e-3, duration, t_gust)
+    };
+    let runs: Vec<RunSpec> = b
+        .cases
+        .iter()
+        .map(|c| run(8.0, c.tip_mass_kg, RunMode::Mmac))
+        .collect();
+    build_batch(&b, &runs, &settings).unwrap()
 }
 
 /// Replaces every case's MDF by an output-error filter on az_wtl: r = az_wtl (measured) −
