@@ -308,7 +308,7 @@ fn pade_cascade_matches_exact_delay() {
     let ac = Aircraft::reference();
     let p = build_plant(&ac, 0.3).unwrap();
     let s = &p.system;
-    let u = p.info.airspeed_m_s;
+    let u = p.info.airspeed_mps;
     let xz = &p.info.gust_zone_x_m;
     assert_eq!(xz.len(), 10);
     let dtau = xz.windows(2).map(|w| (w[1] - w[0]) / u).fold(0.0, f64::max);
@@ -447,19 +447,19 @@ fn goland_wing_flutter() {
     let r = flutter_sweep(&g, &FlutterOptions::range(20.0, 250.0, 47, 0.0)).unwrap();
     let f = r.flutter.expect("the Goland wing flutters below 250 m/s");
     assert!(!f.unstable_at_lowest_speed);
-    assert!(rel(f.speed_m_s, 137.0) < 0.03, "{f:?}");
+    assert!(rel(f.speed_mps, 137.0) < 0.03, "{f:?}");
     assert!(rel(f.frequency_rad_s, 70.0) < 0.05, "{f:?}");
     assert!(
-        rel(f.speed_m_s, 137.39) < 0.003 && rel(f.frequency_rad_s, 69.36) < 0.01,
+        rel(f.speed_mps, 137.39) < 0.003 && rel(f.frequency_rad_s, 69.36) < 0.01,
         "{f:?}"
     );
     // The V-g branches start at the in-vacuo modes (48.2 and 95.7 rad/s for this beam) and the
     // torsion branch is the one that goes unstable.
     assert!(rel(r.branches[0].frequency_rad_s[0], 48.2) < 0.05);
     let k = r
-        .speeds_m_s
+        .speeds_mps
         .iter()
-        .position(|&v| v > f.speed_m_s + 5.0)
+        .position(|&v| v > f.speed_mps + 5.0)
         .unwrap();
     assert!(r.branches[1].damping_ratio[k] < 0.0 && r.branches[0].damping_ratio[k] > 0.0);
 }
@@ -472,7 +472,7 @@ fn flexop_flutter_boundary() {
     let r = flutter_sweep(&ac, &FlutterOptions::range(20.0, 300.0, 57, 0.3)).unwrap();
     let f = r.flutter.expect("flutter below 300 m/s");
     assert!(
-        rel(f.speed_m_s, 230.0) < 0.05 && rel(f.frequency_hz, 16.5) < 0.05,
+        rel(f.speed_mps, 230.0) < 0.05 && rel(f.frequency_hz, 16.5) < 0.05,
         "{f:?}"
     );
     let none = flutter_sweep(&ac, &FlutterOptions::range(20.0, 150.0, 14, 0.3)).unwrap();

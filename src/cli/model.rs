@@ -120,11 +120,11 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
             match &f.flutter {
                 Some(p) if p.unstable_at_lowest_speed => println!(
                     "flutter: already unstable at the lowest speed {:.1} m/s ({:.2} Hz)",
-                    p.speed_m_s, p.frequency_hz
+                    p.speed_mps, p.frequency_hz
                 ),
                 Some(p) => println!(
                     "flutter: V_F = {:.2} m/s, {:.2} rad/s ({:.2} Hz)",
-                    p.speed_m_s, p.frequency_rad_s, p.frequency_hz
+                    p.speed_mps, p.frequency_rad_s, p.frequency_hz
                 ),
                 None => println!(
                     "flutter: none found between {} and {} m/s",
@@ -143,7 +143,7 @@ fn single_plant_bundle(
 ) -> Bundle {
     Bundle {
         name: format!("{}-{}", ac.description().name, mass_label(kg)),
-        airspeed_mps: ac.description().flight.airspeed_m_s,
+        airspeed_mps: ac.description().flight.airspeed_mps,
         cases: vec![DesignCase {
             label: mass_label(kg),
             tip_mass_kg: kg,
@@ -178,7 +178,7 @@ pub fn summary_text(s: &ModelSummary) -> String {
     let _ = writeln!(
         o,
         "{}: tip mass {} kg, airspeed {} m/s, {} states",
-        s.name, s.tip_mass_kg, s.airspeed_m_s, s.n_states
+        s.name, s.tip_mass_kg, s.airspeed_mps, s.n_states
     );
     let _ = writeln!(o, "inputs:  {}", s.inputs.join(", "));
     let _ = writeln!(o, "outputs: {}", s.outputs.join(", "));

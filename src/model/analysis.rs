@@ -63,8 +63,9 @@ pub struct ModelSummary {
     pub configuration: Configuration,
     /// m_t: tip mass [kg].
     pub tip_mass_kg: f64,
-    /// U: airspeed [m/s].
-    pub airspeed_m_s: f64,
+    /// U: airspeed [m/s] (written as `airspeed_m_s`, the name `sweep model --json` has always used).
+    #[serde(rename = "airspeed_m_s")]
+    pub airspeed_mps: f64,
     /// Number of states.
     pub n_states: usize,
     /// Input names.
@@ -182,7 +183,7 @@ pub fn gust_peaks(
     sys: &StateSpace<Continuous>,
     output: &str,
     hgust_m: &[f64],
-    airspeed_m_s: f64,
+    airspeed_mps: f64,
     dt_s: f64,
 ) -> Result<Vec<GustPeak>, ModelError> {
     if !(dt_s > 0.0 && dt_s.is_finite()) {
@@ -204,13 +205,13 @@ pub fn gust_peaks(
     let c = sys.c().rows(io, 1).into_owned();
     let dd = sys.d()[(io, ig)];
     let hmax = hgust_m.iter().cloned().fold(0.0, f64::max);
-    let t_end = (2.0 * hmax / airspeed_m_s + 1.5).max(2.0);
+    let t_end = (2.0 * hmax / airspeed_mps + 1.5).max(2.0);
     let steps = (t_end / dt_s).ceil() as usize;
     let ng = hgust_m.len();
     let mut x = Mat::zeros(n, ng);
     let mut xn = Mat::zeros(n, ng);
     let mut peak = vec![0.0_f64; ng];
-    let wg = |k: usize, j: usize| one_minus_cos(k as f64 * dt_s, hgust_m[j], 1.0, airspeed_m_s);
+    let wg = |k: usize, j: usize| one_minus_cos(k as f64 * dt_s, hgust_m[j], 1.0, airspeed_mps);
     for k in 0..=steps {
         let y = &c * &x;
         for j in 0..ng {
@@ -246,7 +247,7 @@ pub fn plant_summary(plant: &Plant) -> Result<ModelSummary, ModelError> {
             Configuration::ClampedWing
         },
         tip_mass_kg: plant.info.tip_mass_kg,
-        airspeed_m_s: plant.info.airspeed_m_s,
+        airspeed_mps: plant.info.airspeed_mps,
         n_states: sys.n_states(),
         inputs: sys.inputs().to_vec(),
         outputs: sys.outputs().to_vec(),
@@ -257,7 +258,7 @@ pub fn plant_summary(plant: &Plant) -> Result<ModelSummary, ModelError> {
             sys,
             "wrbm",
             &SUMMARY_GUST_HALF_LENGTHS_M,
-            plant.info.airspeed_m_s,
+            plant.info.airspeed_mps,
             SUMMARY_DT_S,
         )?,
     })

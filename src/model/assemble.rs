@@ -57,8 +57,8 @@ use structure::{structural, Structural};
 /// Options that override the description for one build (studies and consistency checks).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BuildOptions {
-    /// U: airspeed of the linearisation [m/s]; default `flight.airspeed_m_s`.
-    pub airspeed_m_s: Option<f64>,
+    /// U: airspeed of the linearisation [m/s]; default `flight.airspeed_mps`.
+    pub airspeed_mps: Option<f64>,
     /// Tip mass whose clamped modes form the Ritz basis [kg]; default `tip_mass.basis_kg`.
     /// Setting it to the plant's own tip mass gives the "own-mode" model of NOTE.md §3.
     pub ritz_basis_tip_mass_kg: Option<f64>,
@@ -73,8 +73,9 @@ pub struct PlantInfo {
     pub name: String,
     /// m_t: tip mass [kg].
     pub tip_mass_kg: f64,
-    /// U: airspeed [m/s].
-    pub airspeed_m_s: f64,
+    /// U: airspeed [m/s] (serialised as `airspeed_m_s`, its name in written output).
+    #[serde(rename = "airspeed_m_s")]
+    pub airspeed_mps: f64,
     /// Mass of the modelled half (half fuselage group + one wing incl. tip mass; clamped: the wing) [kg].
     pub half_mass_kg: f64,
     /// Clamped-wing circular frequencies of the Ritz basis modes [rad/s].
@@ -166,15 +167,15 @@ pub fn build_plant_with(
     opts: &BuildOptions,
 ) -> Result<Plant, ModelError> {
     let d = ac.description();
-    let u0 = opts.airspeed_m_s.unwrap_or(d.flight.airspeed_m_s);
+    let u0 = opts.airspeed_mps.unwrap_or(d.flight.airspeed_mps);
     if !(u0.is_finite() && u0 > 0.0) {
         return Err(ModelError::BadArgument {
-            name: "airspeed_m_s",
+            name: "airspeed_mps",
             message: format!("must be positive, got {u0}"),
         });
     }
     let rho = d.flight.air_density_kg_m3;
-    let grav = d.flight.gravity_m_s2;
+    let grav = d.flight.gravity_mps2;
     let qd = 0.5 * rho * u0 * u0;
     let geom = aero_geometry(d)?;
     let st = structural(ac, &geom, tip_mass_kg, opts)?;
@@ -247,7 +248,7 @@ pub fn build_plant_with(
     let info = PlantInfo {
         name: d.name.clone(),
         tip_mass_kg,
-        airspeed_m_s: u0,
+        airspeed_mps: u0,
         half_mass_kg: st.half_mass,
         basis_frequencies_rad_s: st.basis_omega.clone(),
         gust_zone_x_m: zone_x,

@@ -67,12 +67,15 @@ pub enum Configuration {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Flight {
-    /// U: true airspeed of the linearisation [m/s] (> 0).
-    pub airspeed_m_s: f64,
+    /// U: true airspeed of the linearisation [m/s] (> 0). Key `airspeed_mps`; the older
+    /// `airspeed_m_s` is read as well.
+    #[serde(alias = "airspeed_m_s")]
+    pub airspeed_mps: f64,
     /// rho: air density [kg/m^3] (> 0).
     pub air_density_kg_m3: f64,
     /// g: gravitational acceleration [m/s^2] (>= 0).
-    pub gravity_m_s2: f64,
+    #[serde(alias = "gravity_m_s2")]
+    pub gravity_mps2: f64,
 }
 
 /// The wing: a beam of straight 2-node elements along the (possibly kinked) elastic axis.
@@ -339,6 +342,23 @@ mod tests {
             "test edit pattern not found: {from}"
         );
         Aircraft::from_toml_str(&FLEXOP_TOML.replacen(from, to, 1), "test.toml")
+    }
+
+    #[test]
+    fn older_m_s_keys_still_parse() {
+        // Descriptions written before the keys were named `_mps` / `_mps2` read the same.
+        let text = FLEXOP_TOML
+            .replacen("airspeed_mps = 50.0", "airspeed_m_s = 50.0", 1)
+            .replacen("gravity_mps2 = 9.81", "gravity_m_s2 = 9.81", 1);
+        assert!(text.contains("airspeed_m_s = 50.0") && text.contains("gravity_m_s2 = 9.81"));
+        let old = Aircraft::from_toml_str(&text, "old.toml").expect("the older keys parse");
+        assert_eq!(old.description(), Aircraft::reference().description());
+        // Both spellings at once name one field twice.
+        let e = err_text(edit(
+            "airspeed_mps = 50.0",
+            "airspeed_mps = 50.0\nairspeed_m_s = 50.0",
+        ));
+        assert!(e.contains("duplicate field `airspeed_mps`"), "{e}");
     }
 
     fn err_text(r: Result<Aircraft, ModelError>) -> String {

@@ -19,27 +19,27 @@ use std::f64::consts::PI;
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlutterOptions {
     /// Airspeeds of the sweep [m/s], ascending, all positive.
-    pub speeds_m_s: Vec<f64>,
+    pub speeds_mps: Vec<f64>,
     /// m_t: tip mass [kg].
     pub tip_mass_kg: f64,
     /// Poles with an imaginary part at or below this are not flutter candidates (rigid-body
     /// phugoid, aerodynamic lags) [rad/s].
     pub min_frequency_rad_s: f64,
     /// Bisection tolerance on the flutter speed [m/s].
-    pub tolerance_m_s: f64,
+    pub tolerance_mps: f64,
 }
 
 impl FlutterOptions {
     /// `n` equally spaced speeds from `v_min` to `v_max` [m/s] at tip mass `tip_mass_kg` [kg].
-    pub fn range(v_min_m_s: f64, v_max_m_s: f64, n: usize, tip_mass_kg: f64) -> Self {
+    pub fn range(v_min_mps: f64, v_max_mps: f64, n: usize, tip_mass_kg: f64) -> Self {
         let n = n.max(2);
         Self {
-            speeds_m_s: (0..n)
-                .map(|i| v_min_m_s + (v_max_m_s - v_min_m_s) * i as f64 / (n - 1) as f64)
+            speeds_mps: (0..n)
+                .map(|i| v_min_mps + (v_max_mps - v_min_mps) * i as f64 / (n - 1) as f64)
                 .collect(),
             tip_mass_kg,
             min_frequency_rad_s: 1.0,
-            tolerance_m_s: 1e-3,
+            tolerance_mps: 1e-3,
         }
     }
 }
@@ -47,8 +47,9 @@ impl FlutterOptions {
 /// The flutter point.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct FlutterPoint {
-    /// V_F: flutter speed [m/s].
-    pub speed_m_s: f64,
+    /// V_F: flutter speed [m/s] (written as `speed_m_s`, its name in `sweep model --json`).
+    #[serde(rename = "speed_m_s")]
+    pub speed_mps: f64,
     /// omega_F: frequency of the critical pole at V_F [rad/s].
     pub frequency_rad_s: f64,
     /// omega_F / (2 pi) [Hz].
@@ -78,8 +79,9 @@ pub struct FlutterResult {
     pub configuration: Configuration,
     /// m_t: tip mass [kg].
     pub tip_mass_kg: f64,
-    /// Sweep speeds [m/s].
-    pub speeds_m_s: Vec<f64>,
+    /// Sweep speeds [m/s] (written as `speeds_m_s`, its name in `sweep model --json`).
+    #[serde(rename = "speeds_m_s")]
+    pub speeds_mps: Vec<f64>,
     /// Tracked oscillatory poles, by ascending frequency at the lowest speed.
     pub branches: Vec<FlutterBranch>,
     /// The lowest flutter point in the range, or `None` if every oscillatory pole stays stable.
@@ -90,10 +92,10 @@ pub struct FlutterResult {
 pub fn aeroelastic_poles(
     ac: &Aircraft,
     tip_mass_kg: f64,
-    speed_m_s: f64,
+    speed_mps: f64,
 ) -> Result<Vec<Complex<f64>>, ModelError> {
     let opts = BuildOptions {
-        airspeed_m_s: Some(speed_m_s),
+        airspeed_mps: Some(speed_mps),
         ..BuildOptions::default()
     };
     let p = build_plant_with(ac, tip_mass_kg, &opts)?;
@@ -112,21 +114,21 @@ fn critical(poles: &[Complex<f64>], min_freq: f64) -> Option<Complex<f64>> {
 
 /// Sweeps the airspeed, tracks the oscillatory poles and finds the lowest flutter speed.
 pub fn flutter_sweep(ac: &Aircraft, opts: &FlutterOptions) -> Result<FlutterResult, ModelError> {
-    let v = &opts.speeds_m_s;
+    let v = &opts.speeds_mps;
     if v.len() < 2
         || v.iter().any(|s| !(s.is_finite() && *s > 0.0))
         || v.windows(2).any(|w| w[1] <= w[0])
     {
         return Err(ModelError::BadArgument {
-            name: "speeds_m_s",
+            name: "speeds_mps",
             message: "need at least two positive, strictly increasing airspeeds".into(),
         });
     }
-    let tol_ok = opts.tolerance_m_s.is_finite() && opts.tolerance_m_s > 0.0;
+    let tol_ok = opts.tolerance_mps.is_finite() && opts.tolerance_mps > 0.0;
     let fmin_ok = opts.min_frequency_rad_s.is_finite() && opts.min_frequency_rad_s >= 0.0;
     if !(tol_ok && fmin_ok) {
         return Err(ModelError::BadArgument {
-            name: "tolerance_m_s / min_frequency_rad_s",
+            name: "tolerance_mps / min_frequency_rad_s",
             message: "tolerance must be positive and the minimum frequency non-negative".into(),
         });
     }
@@ -207,7 +209,7 @@ pub fn flutter_sweep(ac: &Aircraft, opts: &FlutterOptions) -> Result<FlutterResu
     if unstable(&g[0]) {
         let l = g[0].expect("unstable implies a pole");
         flutter = Some(FlutterPoint {
-            speed_m_s: v[0],
+            speed_mps: v[0],
             frequency_rad_s: l.im,
             frequency_hz: l.im / (2.0 * PI),
             unstable_at_lowest_speed: true,
@@ -215,7 +217,7 @@ pub fn flutter_sweep(ac: &Aircraft, opts: &FlutterOptions) -> Result<FlutterResu
     } else if let Some(i) = (1..v.len()).find(|&i| unstable(&g[i])) {
         let (mut lo, mut hi) = (v[i - 1], v[i]);
         let mut crit = g[i].expect("unstable implies a pole");
-        while hi - lo > opts.tolerance_m_s {
+        while hi - lo > opts.tolerance_mps {
             let mid = 0.5 * (lo + hi);
             let c = critical(
                 &aeroelastic_poles(ac, opts.tip_mass_kg, mid)?,
@@ -229,7 +231,7 @@ pub fn flutter_sweep(ac: &Aircraft, opts: &FlutterOptions) -> Result<FlutterResu
             }
         }
         flutter = Some(FlutterPoint {
-            speed_m_s: 0.5 * (lo + hi),
+            speed_mps: 0.5 * (lo + hi),
             frequency_rad_s: crit.im,
             frequency_hz: crit.im / (2.0 * PI),
             unstable_at_lowest_speed: false,
@@ -239,7 +241,7 @@ pub fn flutter_sweep(ac: &Aircraft, opts: &FlutterOptions) -> Result<FlutterResu
         name: ac.description().name.clone(),
         configuration: ac.description().configuration,
         tip_mass_kg: opts.tip_mass_kg,
-        speeds_m_s: v.clone(),
+        speeds_mps: v.clone(),
         branches,
         flutter,
     })

@@ -109,7 +109,7 @@ pub fn bundle_from_aircraft(
     }
     Ok(Bundle {
         name: name.to_string(),
-        airspeed_mps: ac.description().flight.airspeed_m_s,
+        airspeed_mps: ac.description().flight.airspeed_mps,
         cases,
         mass_grid,
         evaluator: EvaluatorParams::default(),

@@ -81,9 +81,9 @@ pub(super) fn validate(d: &AircraftDescription) -> Result<(), ModelError> {
     if d.name.trim().is_empty() {
         return Err(bad("name", "must not be empty"));
     }
-    positive("flight.airspeed_m_s", d.flight.airspeed_m_s)?;
+    positive("flight.airspeed_mps", d.flight.airspeed_mps)?;
     positive("flight.air_density_kg_m3", d.flight.air_density_kg_m3)?;
-    non_negative("flight.gravity_m_s2", d.flight.gravity_m_s2)?;
+    non_negative("flight.gravity_mps2", d.flight.gravity_mps2)?;
 
     let ne = validate_wing(d)?;
 
