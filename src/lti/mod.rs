@@ -13,6 +13,7 @@ pub mod reduce;
 pub mod riccati;
 pub mod schur;
 mod ss;
+pub mod stein;
 pub mod weighted;
 
 pub use ss::interconnect::{block_diag, connect};

@@ -1,9 +1,10 @@
 //! Input-weighted balanced truncation of discrete systems (D. Enns, "Model reduction with balanced
 //! realizations: an error bound and a frequency weighted generalization", IEEE CDC 1984), with the
-//! Gramians by Smith doubling (no Schur form). Written for the MDF reduction (`synth::mdf`, step 6
+//! Gramians by Smith doubling (`stein`, no Schur form). Written for the MDF reduction (`synth::mdf`, step 6
 //! of its module documentation), whose error contexts the failures carry.
 
 use super::linalg::{jacobi_svd, psd_factor};
+use super::stein::{stein_smith, MAX_DOUBLINGS};
 use super::{Discrete, LtiError, Mat, StateSpace};
 
 /// A failed step of [`weighted_balancing`] or [`truncate`]: what was being done and the error.
@@ -17,13 +18,13 @@ pub struct WeightedError {
     pub source: LtiError,
 }
 
-/// The Smith doubling of `context` did not converge (64 doublings).
+/// The Smith doubling of `context` did not converge ([`MAX_DOUBLINGS`] doublings).
 fn not_converged(context: &'static str) -> WeightedError {
     WeightedError {
         context,
         source: LtiError::NotConverged {
             what: "Smith doubling",
-            iterations: 64,
+            iterations: MAX_DOUBLINGS,
         },
     }
 }
@@ -40,12 +41,12 @@ pub fn weighted_balancing(
 ) -> Result<(Mat, Mat, Vec<f64>), WeightedError> {
     let nq = q.n_states();
     let nv = cascade.n_states() - nq;
-    let pc = match stein_doubling(cascade.a(), &(cascade.b() * cascade.b().transpose())) {
+    let pc = match stein_smith(cascade.a(), &(cascade.b() * cascade.b().transpose())) {
         Some(p) => p.view((nv, nv), (nq, nq)).into_owned(),
-        None => stein_doubling(q.a(), &(q.b() * q.b().transpose()))
+        None => stein_smith(q.a(), &(q.b() * q.b().transpose()))
             .ok_or(not_converged("controllability Gramian of the filter"))?,
     };
-    let wo = stein_doubling(&q.a().transpose(), &(q.c().transpose() * q.c()))
+    let wo = stein_smith(&q.a().transpose(), &(q.c().transpose() * q.c()))
         .ok_or(not_converged("observability Gramian of the filter"))?;
     let lc = psd_factor(&pc);
     let lo = psd_factor(&wo);
@@ -53,29 +54,6 @@ pub fn weighted_balancing(
     let tl = u.transpose() * lo.transpose();
     let tr = &lc * vv;
     Ok((tl, tr, s))
-}
-
-/// Solution of the Stein equation `P = A P A^T + Q` by Smith's doubling
-/// (`P <- P + A_k P A_k^T`, `A_k <- A_k^2`; R. A. Smith, SIAM J. Appl. Math. 16(1):198-201, 1968),
-/// which needs no Schur form (nalgebra's QR iteration does not always converge on the stiff
-/// plant-filter cascades here). `None` unless `||A_k||_F` falls below 1e-18 within 64 doublings
-/// (i.e. unless A is Schur stable with a radius not too close to one).
-pub fn stein_doubling(a: &Mat, q: &Mat) -> Option<Mat> {
-    let mut p = (q + q.transpose()) * 0.5;
-    let mut ak = a.clone();
-    for _ in 0..64 {
-        let apa = &ak * &p * ak.transpose();
-        p += &apa;
-        ak = &ak * &ak;
-        let na = ak.norm();
-        if !na.is_finite() || na > 1e150 {
-            return None;
-        }
-        if na < 1e-18 {
-            return Some((&p + p.transpose()) * 0.5);
-        }
-    }
-    None
 }
 
 /// The truncation of `q` to `r` states from the projections of [`weighted_balancing`].

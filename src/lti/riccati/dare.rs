@@ -8,29 +8,16 @@ use super::sign::stable_graph;
 use crate::lti::lyap::symmetrise;
 use crate::lti::{LtiError, Mat};
 
-/// Solves `Ad^T E Ad - E + F = 0` for Schur-stable `Ad` by the squared Smith iteration
-/// `S <- S + M^T S M`, `M <- M^2` (Smith 1968). `Err` if `Ad` is not Schur stable.
+/// Solves `Ad^T E Ad - E + F = 0` for Schur-stable `Ad` by Smith's doubling
+/// ([`crate::lti::stein::stein_smith`] on `Ad^T`). `Err` if `Ad` is not Schur stable.
 fn stein_smith(ad: &Mat, f: &Mat) -> Result<Mat, LtiError> {
-    // After k steps S holds the first 2^k terms of sum (Ad^T)^j F Ad^j and M = Ad^(2^k); the rest
-    // is M^T X M, negligible once ||M|| < 1e-9, which also proves rho(Ad) < 1.
-    let (mut m, mut s) = (ad.clone(), f.clone());
-    for _ in 0..64 {
-        s += m.transpose() * &s * &m;
-        m = &m * &m;
-        let nm = norm1(&m).max(norm1(&m.transpose()));
-        if !nm.is_finite() || s.iter().any(|v| !v.is_finite()) {
-            break;
-        }
-        if nm < 1e-9 {
-            symmetrise(&mut s);
-            return Ok(s);
-        }
-    }
-    Err(LtiError::Precondition(
-        "discrete Riccati equation: the closed loop A - B K is not Schur stable; (A, B) is not \
-         stabilisable or the symplectic pencil has eigenvalues on or near the unit circle"
-            .to_string(),
-    ))
+    crate::lti::stein::stein_smith(&ad.transpose(), f).ok_or_else(|| {
+        LtiError::Precondition(
+            "discrete Riccati equation: the closed loop A - B K is not Schur stable; (A, B) is not \
+             stabilisable or the symplectic pencil has eigenvalues on or near the unit circle"
+                .to_string(),
+        )
+    })
 }
 
 /// The DARE residual matrix and its pieces: (Res, `A^T X B (R + B^T X B)^-1 B^T X A`, K).

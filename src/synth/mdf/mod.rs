@@ -81,8 +81,8 @@
 //! returns an error saying why; [`synthesize_mdfs_approximate`] then offers the approximate
 //! alternative (Varga's AMD problem: maximise `min_j ||R_ij|| / ||R_ii||` over a fixed-order filter).
 //!
-//! Gramians of the reduction are computed by Smith doubling (no Schur form: nalgebra's QR iteration
-//! does not always converge on the stiff plant-filter cascades), and `A~`'s unobservable modes by
+//! Gramians of the reduction are computed by Smith doubling (`lti::stein`, no Schur form of the
+//! stiff plant-filter cascades is needed), and `A~`'s unobservable modes by
 //! eigenvalues plus inverse iteration (an orthogonal observability staircase is unreliable in discrete
 //! time at small T, where the observability matrix of `A~ ~ I + T A` rank-decays like T^k).
 //!
