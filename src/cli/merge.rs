@@ -31,11 +31,7 @@ pub fn run(a: &MergeArgs) -> Result<(), CliError> {
     let (rows, info) = report::merge(&a.dirs).map_err(CliError::bad)?;
     let written = report::write_results(&a.out, &rows, &info, &[]).map_err(CliError::runtime)?;
     if !a.quiet {
-        let env = report::envelopes(&rows);
-        eprintln!(
-            "{}",
-            report::summary_table(&rows, &env, &report::LoadLabel::of(&info))
-        );
+        eprintln!("{}", report::summary_of_run(&rows, &info));
         eprintln!(
             "merged {} shard directories; wrote {}",
             a.dirs.len(),

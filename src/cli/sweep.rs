@@ -335,11 +335,7 @@ pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let hist = p.histories(outputs.histories);
     let written = report::write_results(&out, &rows, &info, &hist).map_err(CliError::runtime)?;
     if !a.quiet {
-        let env = report::envelopes(&rows);
-        eprintln!(
-            "{}",
-            report::summary_table(&rows, &env, &report::LoadLabel::of(&info))
-        );
+        eprintln!("{}", report::summary_of_run(&rows, &info));
         eprintln!(
             "{} runs x {} steps on {} ({}) in {:.2} s ({:.3e} scenario-steps/s); wrote {}",
             p.runs.len(),

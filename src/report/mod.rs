@@ -346,5 +346,5 @@ pub(crate) use csv::csv_field;
 pub use envelope::envelopes;
 pub use merge::{check_shard_set, merge, read_run_json, read_scenarios_csv, ShardCheck};
 pub use plot::{envelope_svg, SVG_MAX_PANELS};
-pub use summary::{summary_table, SUMMARY_MAX_ROWS};
+pub use summary::{summary_of_run, summary_table, SUMMARY_MAX_ROWS};
 pub use write::write_results;

@@ -59,6 +59,11 @@ fn f1(x: f64) -> String {
 /// Rows in the full envelope table of [`summary_table`]; above it, one line per controller mode.
 pub const SUMMARY_MAX_ROWS: usize = 24;
 
+/// [`summary_table`] of a result set: its envelopes, of the load its run.json names.
+pub fn summary_of_run(rows: &[ScenarioRow], info: &super::RunInfo) -> String {
+    summary_table(rows, &super::envelopes(rows), &super::LoadLabel::of(info))
+}
+
 /// A one-screen plain-text summary: counts, then the envelope table (mass trajectory, amplitude,
 /// mode, open- and closed-loop envelopes, reduction, critical H), or, for more than
 /// [`SUMMARY_MAX_ROWS`] envelope rows, one line per mode with the minimum / median / maximum reduction

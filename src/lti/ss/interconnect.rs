@@ -32,17 +32,7 @@ impl<T: TimeDomain> StateSpace<T> {
         c.view_mut((0, n1), (other.n_outputs(), n2))
             .copy_from(&other.c);
         let d = &other.d * &self.d;
-        let mut s = Self::new(a, b, c, d, self.time)?;
-        s.inputs = self.inputs.clone();
-        s.outputs = other.outputs.clone();
-        s.states = self
-            .states
-            .iter()
-            .chain(other.states.iter())
-            .cloned()
-            .collect();
-        dedup_states(&mut s.states);
-        Ok(s)
+        self.joined(other, (a, b, c, d), &other.outputs)
     }
 
     /// Parallel connection: the same inputs drive both, outputs are summed. Names of `self`.
@@ -67,17 +57,7 @@ impl<T: TimeDomain> StateSpace<T> {
         c.view_mut((0, n1), (self.n_outputs(), n2))
             .copy_from(&other.c);
         let d = &self.d + &other.d;
-        let mut s = Self::new(a, b, c, d, self.time)?;
-        s.inputs = self.inputs.clone();
-        s.outputs = self.outputs.clone();
-        s.states = self
-            .states
-            .iter()
-            .chain(other.states.iter())
-            .cloned()
-            .collect();
-        dedup_states(&mut s.states);
-        Ok(s)
+        self.joined(other, (a, b, c, d), &self.outputs)
     }
 
     /// Feedback `u = r + sign * K y` around `self` (negative feedback: `sign = -1.0`).
@@ -124,17 +104,29 @@ impl<T: TimeDomain> StateSpace<T> {
         let mut c = Mat::zeros(self.n_outputs(), n1 + n2);
         c.view_mut((0, 0), (self.n_outputs(), n1)).copy_from(&yx);
         c.view_mut((0, n1), (self.n_outputs(), n2)).copy_from(&yz);
-        let mut out = Self::new(a, b, c, yr, self.time)?;
-        out.inputs = self.inputs.clone();
-        out.outputs = self.outputs.clone();
-        out.states = self
+        self.joined(controller, (a, b, c, yr), &self.outputs)
+    }
+
+    /// The interconnection of `self` and `other` with matrices `abcd`: the inputs of `self`,
+    /// `outputs`, and the states of `self` then `other` (a repeated name gets a `#k` suffix).
+    fn joined(
+        &self,
+        other: &Self,
+        abcd: (Mat, Mat, Mat, Mat),
+        outputs: &[String],
+    ) -> Result<Self, LtiError> {
+        let (a, b, c, d) = abcd;
+        let mut s = Self::new(a, b, c, d, self.time)?;
+        s.inputs = self.inputs.clone();
+        s.outputs = outputs.to_vec();
+        s.states = self
             .states
             .iter()
-            .chain(controller.states.iter())
+            .chain(other.states.iter())
             .cloned()
             .collect();
-        dedup_states(&mut out.states);
-        Ok(out)
+        dedup_states(&mut s.states);
+        Ok(s)
     }
 }
 

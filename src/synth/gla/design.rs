@@ -138,10 +138,8 @@ pub fn design(
                 .collect(),
         )),
     };
-    let s = hinfstruct::synthesize(channels, starts, &opts).map_err(|e| GlaError::Case {
-        case: label.to_string(),
-        reason: e.to_string(),
-    })?;
+    let s =
+        hinfstruct::synthesize(channels, starts, &opts).map_err(|e| GlaError::case(label, e))?;
     let controller = denormalise(&s.controller, sc, spec)?;
     let mut objectives: Vec<(String, f64)> = channels
         .iter()

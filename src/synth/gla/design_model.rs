@@ -37,10 +37,7 @@ pub fn design_model(
     sc: &Scales,
     spec: &GlaSpec,
 ) -> Result<DesignModel, GlaError> {
-    let case_err = |reason: String| GlaError::Case {
-        case: label.to_string(),
-        reason,
-    };
+    let case_err = |reason: String| GlaError::case(label, reason);
     let mut inputs = vec![GUST.to_string()];
     inputs.extend(spec.structure.commands.iter().cloned());
     let p = plant.select_inputs(&inputs)?.select_outputs(&sc.outputs)?;

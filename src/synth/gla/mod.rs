@@ -72,3 +72,13 @@ pub enum GlaError {
     #[error(transparent)]
     Lti(#[from] LtiError),
 }
+
+impl GlaError {
+    /// Case `label` could not be designed, because of `reason`.
+    pub fn case(label: &str, reason: impl std::fmt::Display) -> Self {
+        GlaError::Case {
+            case: label.to_string(),
+            reason: reason.to_string(),
+        }
+    }
+}

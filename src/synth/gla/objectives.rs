@@ -37,10 +37,7 @@ pub struct LowerBound {
 
 /// The full-order lower bound of one design model.
 pub fn lower_bound(dm: &DesignModel) -> Result<LowerBound, GlaError> {
-    let err = |e: HinfError| GlaError::Case {
-        case: dm.label.clone(),
-        reason: format!("full-order lower bound: {e}"),
-    };
+    let err = |e: HinfError| GlaError::case(&dm.label, format!("full-order lower bound: {e}"));
     let at = |eps: f64| -> Result<(f64, f64), GlaError> {
         let opts = crate::synth::hinffull::FullOptions {
             epsilon: eps,

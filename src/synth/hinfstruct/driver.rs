@@ -3,7 +3,7 @@
 //! with their gradients at a given controller (tests and diagnostics).
 
 use super::bfgs::Bfgs;
-use super::gradient::{damping_grad, Problem, STABILITY_MARGIN};
+use super::gradient::{damping_grad, Eval, Problem, STABILITY_MARGIN};
 use super::plant::{Channel, Controller};
 use super::{HinfError, Options, Stop};
 use crate::lti::Mat;
@@ -216,10 +216,7 @@ pub fn objective_and_gradient(
     ctl: &Controller,
     opts: &Options,
 ) -> Result<(f64, Vec<f64>), HinfError> {
-    let pb = Problem::new(channels, opts)?;
-    let p = pb.layout.pack(ctl);
-    let e = pb.objective(&p);
-    Ok((e.f, e.g))
+    evaluate_at(channels, ctl, opts, Problem::objective)
 }
 
 /// Spectral abscissa of the closed loops (and of A_K if required) with its gradient, in the
@@ -229,8 +226,17 @@ pub fn abscissa_and_gradient(
     ctl: &Controller,
     opts: &Options,
 ) -> Result<(f64, Vec<f64>), HinfError> {
+    evaluate_at(channels, ctl, opts, Problem::abscissa)
+}
+
+/// `(f, grad)` of one of the problem's functions at a controller.
+fn evaluate_at(
+    channels: &[Channel],
+    ctl: &Controller,
+    opts: &Options,
+    function: fn(&Problem, &[f64]) -> Eval,
+) -> Result<(f64, Vec<f64>), HinfError> {
     let pb = Problem::new(channels, opts)?;
-    let p = pb.layout.pack(ctl);
-    let e = pb.abscissa(&p);
+    let e = function(&pb, &pb.layout.pack(ctl));
     Ok((e.f, e.g))
 }

@@ -238,12 +238,7 @@ impl Problem {
             }
         }
         Ok(Self {
-            layout: Layout {
-                k: opts.order,
-                ny,
-                nu,
-                feed: opts.feedthrough,
-            },
+            layout: Layout::for_plant(&first.plant, opts.order, opts.feedthrough),
             augs: channels.iter().map(|c| Aug::new(c, opts.order)).collect(),
             stable_controller: opts.stable_controller,
             rel_tol: opts.norm_rel_tol,

@@ -173,6 +173,26 @@ pub(super) struct Layout {
 }
 
 impl Layout {
+    /// The layout of an order-`k` controller of `plant` (its measurements in, its controls out).
+    pub(super) fn for_plant(plant: &GenPlant, k: usize, feed: bool) -> Self {
+        Layout {
+            k,
+            ny: plant.ny(),
+            nu: plant.nu(),
+            feed,
+        }
+    }
+
+    /// The layout of `ctl` itself.
+    pub(super) fn of_controller(ctl: &Controller, feed: bool) -> Self {
+        Layout {
+            k: ctl.order(),
+            ny: ctl.b.ncols().max(ctl.d.ncols()),
+            nu: ctl.c.nrows().max(ctl.d.nrows()),
+            feed,
+        }
+    }
+
     pub(super) fn n(&self) -> usize {
         self.k * self.k
             + self.k * self.ny
@@ -312,13 +332,7 @@ impl Aug {
 /// Parameter vector of a controller in the order of
 /// [`objective_and_gradient`](super::objective_and_gradient).
 pub fn pack_controller(ctl: &Controller, feedthrough: bool) -> Vec<f64> {
-    Layout {
-        k: ctl.order(),
-        ny: ctl.b.ncols().max(ctl.d.ncols()),
-        nu: ctl.c.nrows().max(ctl.d.nrows()),
-        feed: feedthrough,
-    }
-    .pack(ctl)
+    Layout::of_controller(ctl, feedthrough).pack(ctl)
 }
 
 /// Controller from a parameter vector (inverse of [`pack_controller`]).
@@ -345,12 +359,7 @@ pub fn closed_loop(plant: &GenPlant, ctl: &Controller) -> Result<StateSpace<Cont
         plant: plant.clone(),
         scale: 1.0,
     };
-    let l = Layout {
-        k: ctl.order(),
-        ny: plant.ny(),
-        nu: plant.nu(),
-        feed: true,
-    };
+    let l = Layout::for_plant(plant, ctl.order(), true);
     let aug = Aug::new(&ch, l.k);
     let (a, b, c, d) = aug.closed_loop(&l.static_gain(ctl));
     StateSpace::new(a, b, c, d, Continuous)

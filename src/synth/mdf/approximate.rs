@@ -178,16 +178,7 @@ pub fn synthesize_mdfs_approximate(
             gust_zeros_removed_rad_s: Vec::new(),
         });
     }
-    let gap = designs.iter().map(|d| d.r_row.clone()).collect();
-    Ok(MdfSynthesis {
-        designs,
-        gap,
-        output_scale: fam.ys.clone(),
-        input_scale: fam.us.clone(),
-        dropped_output_combinations: fam.dropped.clone(),
-        residual_direction: Vec::new(),
-        normalisation: c,
-    })
+    Ok(fam.synthesis(designs, Vec::new(), c))
 }
 
 /// Checks the fields of [`ApproxOptions`]; errors name them. Extracted from

@@ -109,16 +109,7 @@ pub fn synthesize_mdfs(
             i, &scalar[i], c[i], &g[i], &vf[i], &fam, opts,
         )?);
     }
-    let gap = designs.iter().map(|d| d.r_row.clone()).collect();
-    Ok(MdfSynthesis {
-        designs,
-        gap,
-        output_scale: fam.ys.clone(),
-        input_scale: fam.us.clone(),
-        dropped_output_combinations: fam.dropped.clone(),
-        residual_direction: h,
-        normalisation: c,
-    })
+    Ok(fam.synthesis(designs, h, c))
 }
 
 /// Step 2: the vector mismatch of every filter on every other model on the grid, the

@@ -3,7 +3,7 @@
 //! compression, model weights) that both the exact and the approximate synthesis start from.
 
 use super::sampled::{frequency_grid, io_scaling, SampledModel};
-use super::{lti, MdfError, MdfOptions, C64};
+use super::{lti, MdfDesign, MdfError, MdfOptions, MdfSynthesis, C64};
 use crate::lti::reduce::{balred, hankel_singular_values, jacobi_svd};
 use crate::lti::{Continuous, Discrete, Mat, StateSpace};
 use nalgebra::DMatrix;
@@ -83,6 +83,27 @@ pub(super) struct Family {
     pub(super) grid: Vec<f64>,
     pub(super) weights: Vec<StateSpace<Discrete>>,
     pub(super) weight_resp: Vec<Vec<DMatrix<C64>>>,
+}
+
+impl Family {
+    /// The synthesis of this family from its filters, their gap rows giving the gap matrix.
+    pub(super) fn synthesis(
+        &self,
+        designs: Vec<MdfDesign>,
+        residual_direction: Vec<f64>,
+        normalisation: Vec<f64>,
+    ) -> MdfSynthesis {
+        let gap = designs.iter().map(|d| d.r_row.clone()).collect();
+        MdfSynthesis {
+            designs,
+            gap,
+            output_scale: self.ys.clone(),
+            input_scale: self.us.clone(),
+            dropped_output_combinations: self.dropped.clone(),
+            residual_direction,
+            normalisation,
+        }
+    }
 }
 
 pub(super) fn prepare_family(
