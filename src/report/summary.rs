@@ -2,7 +2,7 @@
 
 use super::envelope::controller_order;
 use super::plot::amp_title;
-use super::{EnvelopeRow, ScenarioRow, STATUS_OK};
+use super::{EnvelopeRow, RunStatus, ScenarioRow};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 
@@ -59,6 +59,11 @@ fn f1(x: f64) -> String {
 /// Rows in the full envelope table of [`summary_table`]; above it, one line per controller mode.
 pub const SUMMARY_MAX_ROWS: usize = 24;
 
+/// [`summary_table`] of a result set: its envelopes, of the load its run.json names.
+pub fn summary_of_run(rows: &[ScenarioRow], info: &super::RunInfo) -> String {
+    summary_table(rows, &super::envelopes(rows), &super::LoadLabel::of(info))
+}
+
 /// A one-screen plain-text summary: counts, then the envelope table (mass trajectory, amplitude,
 /// mode, open- and closed-loop envelopes, reduction, critical H), or, for more than
 /// [`SUMMARY_MAX_ROWS`] envelope rows, one line per mode with the minimum / median / maximum reduction
@@ -79,7 +84,7 @@ pub fn summary_table(
         .iter()
         .filter(|m| rows.iter().any(|r| &r.controller == *m))
         .collect();
-    let flagged = rows.iter().filter(|r| r.status != STATUS_OK).count();
+    let flagged = rows.iter().filter(|r| r.status != RunStatus::Ok).count();
     let mut out = format!(
         "{n_scen} scenarios x {} modes = {} runs, {flagged} flagged (status not ok)\n",
         modes.len(),

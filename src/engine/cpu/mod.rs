@@ -399,8 +399,16 @@ impl CpuBackend {
         let prep = Prepared::<T> {
             plants: batch.plants.iter().map(|s| Sys::new(batch, s)).collect(),
             structured,
-            mdfs: batch.mdfs.iter().map(|s| Routed::new(batch, s, self.structured)).collect(),
-            ctrls: batch.ctrls.iter().map(|s| Routed::new(batch, s, self.structured)).collect(),
+            mdfs: batch
+                .mdfs
+                .iter()
+                .map(|s| Routed::new(batch, s, self.structured))
+                .collect(),
+            ctrls: batch
+                .ctrls
+                .iter()
+                .map(|s| Routed::new(batch, s, self.structured))
+                .collect(),
             flush: self.flush,
         };
         // Blocks: runs sorted by mass trajectory (stable, so deterministic), chunked.

@@ -49,7 +49,7 @@ use super::sampled::grid_peak;
 use super::vector_filter::{vector_filter, VectorFilter};
 use super::{lti, MdfError, MdfOptions, MdfSynthesis, C64};
 use crate::lti::reduce::jacobi_svd;
-use crate::lti::weighted::stein_doubling;
+use crate::lti::stein::stein_smith;
 use crate::lti::{Continuous, Discrete, Mat, StateSpace};
 use nalgebra::DMatrix;
 
@@ -205,7 +205,7 @@ fn output_covariance(f: &StateSpace<Discrete>, std: &[f64]) -> Result<Mat, MdfEr
         }
     });
     let q = f.b() * &s * f.b().transpose();
-    let x = match stein_doubling(f.a(), &q) {
+    let x = match stein_smith(f.a(), &q) {
         Some(x) => x,
         None => crate::lti::lyap::dlyap(f.a(), &q).map_err(lti("noise covariance (Stein)"))?,
     };
