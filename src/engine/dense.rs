@@ -78,6 +78,8 @@ macro_rules! kernel {
         /// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; column-major with the leading
         /// dimensions of `d`, sizes checked by the caller.
         #[multiversion(targets($target))]
+        // `row_pass!` with 1-row tiles writes `i0 + 1 <= m`, the form of the other passes.
+        #[allow(clippy::int_plus_one)]
         fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool) {
             let Dims {
                 m,
@@ -180,41 +182,76 @@ kernel!(gemm_f64_avx2, f64, 12, "x86_64+avx2+fma");
 kernel!(gemm_f32_avx512, f32, 48, "x86_64+avx512f+avx512vl+fma");
 kernel!(gemm_f32_avx2, f32, 24, "x86_64+avx2+fma");
 
+/// Consecutive diagonal blocks of 1 and 2 states of a block-diagonal matrix, starting at state
+/// `start`, as three diagonals: `out[start + i] += dg[i] x[i] + lo[i] x[i - 1] + up[i] x[i + 1]`
+/// (`lo[0]` and `up[len - 1]` are zero: a block never straddles the segment's ends).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tridiagonal<T> {
+    /// First state of the segment.
+    pub start: usize,
+    /// Diagonal.
+    pub dg: Vec<T>,
+    /// Sub-diagonal (`lo[i]` multiplies state `i - 1`).
+    pub lo: Vec<T>,
+    /// Super-diagonal (`up[i]` multiplies state `i + 1`).
+    pub up: Vec<T>,
+}
+
 /// The kernels of a step besides the products, for one element type: compiled for the same targets
 /// (the engine's stepping loop itself is built for the baseline x86-64, where `mul_add` is a library
 /// call and vectors are two lanes wide).
 macro_rules! elementwise {
-    ($small:ident, $flush:ident, $t:ty) => {
-        /// `out[c][r..] += B x[c][r..]` for every column `c` (column stride `nx` in `x` and `out`) and
-        /// every `(r, k, [b00, b01, b10, b11])` of `blocks`, a diagonal block of k = 1 or 2 states:
-        /// `b00 x0` for k = 1, `fma(b01, x1, b00 x0)` and `fma(b11, x1, b10 x0)` for k = 2.
+    ($tri:ident, $flush:ident, $t:ty) => {
+        /// `out[c][seg] += T x[c][seg]` for every column `c` (column stride `nx` in `x` and `out`)
+        /// and every segment of `segs`; each element `fma(up, x[i + 1], fma(lo, x[i - 1], dg x[i]))`,
+        /// vectorised along the states of a column.
         #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-        pub fn $small(out: &mut [$t], x: &[$t], nx: usize, blocks: &[(usize, usize, [$t; 4])]) {
+        pub fn $tri(out: &mut [$t], x: &[$t], nx: usize, segs: &[Tridiagonal<$t>]) {
+            if nx == 0 {
+                return;
+            }
             for (xc, oc) in x.chunks_exact(nx).zip(out.chunks_exact_mut(nx)) {
-                for &(r, k, [b00, b01, b10, b11]) in blocks {
-                    if k == 1 {
-                        oc[r] += b00 * xc[r];
-                    } else {
-                        let (x0, x1) = (xc[r], xc[r + 1]);
-                        oc[r] += b01.mul_add(x1, b00 * x0);
-                        oc[r + 1] += b11.mul_add(x1, b10 * x0);
+                for sg in segs {
+                    let len = sg.dg.len();
+                    let xs = &xc[sg.start..sg.start + len];
+                    let os = &mut oc[sg.start..sg.start + len];
+                    if len == 1 {
+                        os[0] += sg.dg[0] * xs[0];
+                        continue;
+                    }
+                    os[0] += sg.up[0].mul_add(xs[1], sg.dg[0] * xs[0]);
+                    let l = len - 1;
+                    os[l] += sg.lo[l].mul_add(xs[l - 1], sg.dg[l] * xs[l]);
+                    let inner = os[1..l]
+                        .iter_mut()
+                        .zip(&xs[..l - 1])
+                        .zip(&xs[1..l])
+                        .zip(&xs[2..])
+                        .zip(&sg.dg[1..l])
+                        .zip(&sg.lo[1..l])
+                        .zip(&sg.up[1..l]);
+                    for ((((((o, &xp), &x0), &xn), &d), &lo), &up) in inner {
+                        *o += up.mul_add(xn, lo.mul_add(xp, d * x0));
                     }
                 }
             }
         }
 
-        /// Sets the entries smaller in magnitude than `below` to zero (a branch-free select).
+        /// `dst = src` with the entries smaller in magnitude than `below` set to zero (NaN kept:
+        /// a diverging state must stay visible). Into another buffer, not in place: in place, the
+        /// select compiled to masked stores (`vmaskmovpd`), which are slow on AMD cores (15 % of a
+        /// step, issue 11).
         #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-        pub fn $flush(v: &mut [$t], below: $t) {
-            for e in v {
-                *e = if e.abs() < below { 0.0 } else { *e };
+        pub fn $flush(dst: &mut [$t], src: &[$t], below: $t) {
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = if v.abs() < below { 0.0 } else { v };
             }
         }
     };
 }
 
-elementwise!(small_blocks_f64, flush_f64, f64);
-elementwise!(small_blocks_f32, flush_f32, f32);
+elementwise!(tridiagonal_f64, flush_f64, f64);
+elementwise!(tridiagonal_f32, flush_f32, f32);
 
 /// Whether the AVX-512 tiles apply (checked once per process by the standard library's cache).
 fn wide() -> bool {
@@ -227,6 +264,27 @@ fn wide() -> bool {
     #[cfg(not(target_arch = "x86_64"))]
     {
         false
+    }
+}
+
+/// The instruction set the kernels run with on this machine (`avx512`, `avx2+fma` or `baseline`), as
+/// `run.json`'s adapter records it.
+pub fn kernel_target() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if wide() {
+            "avx512"
+        } else if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            "avx2+fma"
+        } else {
+            "baseline"
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        "baseline"
     }
 }
 
@@ -398,6 +456,60 @@ mod tests {
                 assert_eq!(out.row(i), o0.row(i), "row {i} outside the block changed");
             }
         }
+    }
+
+    /// The three-diagonal kernel of the 1 x 1 and 2 x 2 blocks equals the dense product of the
+    /// same block-diagonal matrix (nalgebra), on segments of both kinds and of length 1.
+    #[test]
+    fn tridiagonal_segments_match_the_dense_product() {
+        let mut rng = SplitMix(9);
+        let nx = 9;
+        // States 0..5: blocks 2, 1, 2; state 5: a lone 1 x 1; states 6..9 untouched.
+        let mut full = DMatrix::<f64>::zeros(nx, nx);
+        for (r, k) in [(0, 2), (2, 1), (3, 2), (5, 1)] {
+            for i in 0..k {
+                for j in 0..k {
+                    full[(r + i, r + j)] = rng.uniform() - 0.5;
+                }
+            }
+        }
+        let seg = |start: usize, len: usize| Tridiagonal {
+            start,
+            dg: (start..start + len).map(|i| full[(i, i)]).collect(),
+            lo: (start..start + len)
+                .map(|i| if i > start { full[(i, i - 1)] } else { 0.0 })
+                .collect(),
+            up: (start..start + len)
+                .map(|i| {
+                    if i + 1 < start + len {
+                        full[(i, i + 1)]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        };
+        let segs = [seg(0, 5), seg(5, 1)];
+        let x = DMatrix::<f64>::from_fn(nx, 6, |_, _| rng.uniform());
+        let o0 = DMatrix::<f64>::from_fn(nx, 6, |_, _| rng.uniform());
+        let mut out = o0.clone();
+        tridiagonal_f64(out.as_mut_slice(), x.as_slice(), nx, &segs);
+        assert!((&out - (&o0 + &full * &x)).amax() <= 1e-15);
+        let (x32, o32) = (x.map(|v| v as f32), o0.map(|v| v as f32));
+        let segs32: Vec<Tridiagonal<f32>> = segs
+            .iter()
+            .map(|s| Tridiagonal {
+                start: s.start,
+                dg: s.dg.iter().map(|&v| v as f32).collect(),
+                lo: s.lo.iter().map(|&v| v as f32).collect(),
+                up: s.up.iter().map(|&v| v as f32).collect(),
+            })
+            .collect();
+        let mut out32 = o32.clone();
+        tridiagonal_f32(out32.as_mut_slice(), x32.as_slice(), nx, &segs32);
+        assert!((out32.map(f64::from) - (&o0 + &full * &x)).amax() <= 1e-5);
+        // No states: nothing to do, no panic.
+        tridiagonal_f64(&mut [], &[], 0, &[]);
     }
 
     /// A column's result is the same to the bit whichever columns share its block (the property that

@@ -162,7 +162,17 @@ pub fn run_backend(
             };
             let used = UsedBackend {
                 backend: "cpu".into(),
-                adapter: format!("{} ({} threads)", std::env::consts::ARCH, cpu.threads),
+                adapter: format!(
+                    "{} {} ({} threads, {} plants)",
+                    std::env::consts::ARCH,
+                    dense::kernel_target(),
+                    cpu.threads,
+                    if cpu.structured {
+                        "block-diagonal"
+                    } else {
+                        "dense"
+                    }
+                ),
                 driver: "rayon".into(),
                 precision,
             };

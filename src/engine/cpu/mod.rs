@@ -19,7 +19,7 @@
 //! 6. state updates of plant, controllers and MDFs (each at its own rate).
 
 use super::batch::{mass_key, Batch, RoutedSys, RunOutput, RunParams, SysDesc, NO_SLOT};
-use super::dense::Dims;
+use super::dense::{Dims, Tridiagonal};
 use super::EngineError;
 use nalgebra::DMatrix;
 use rayon::prelude::*;
@@ -40,10 +40,11 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
     /// [`Real::gemm`] with leading dimensions (`engine::dense::Dims`).
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool);
-    /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal plant (`engine::dense::small_blocks_f64`).
-    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]);
-    /// Entries below `below` in magnitude set to zero (`engine::dense::flush_f64`).
-    fn flush(v: &mut [Self], below: Self);
+    /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal system
+    /// (`engine::dense::tridiagonal_f64`).
+    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]);
+    /// `dst = src` with entries below `below` in magnitude set to zero (`engine::dense::flush_f64`).
+    fn flush_into(dst: &mut [Self], src: &[Self], below: Self);
     /// State entries smaller in magnitude than this are set to zero after every update (and matrix
     /// entries when converted).
     ///
@@ -66,11 +67,11 @@ impl Real for f64 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f64_ld(out, a, x, d, acc);
     }
-    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]) {
-        super::dense::small_blocks_f64(out, x, nx, blocks);
+    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]) {
+        super::dense::tridiagonal_f64(out, x, nx, segs);
     }
-    fn flush(v: &mut [Self], below: Self) {
-        super::dense::flush_f64(v, below);
+    fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
+        super::dense::flush_f64(dst, src, below);
     }
     fn of(v: f64) -> Self {
         if v.abs() < Self::FLUSH_BELOW {
@@ -92,11 +93,11 @@ impl Real for f32 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f32_ld(out, a, x, d, acc);
     }
-    fn small_blocks(out: &mut [Self], x: &[Self], nx: usize, blocks: &[(usize, usize, [Self; 4])]) {
-        super::dense::small_blocks_f32(out, x, nx, blocks);
+    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]) {
+        super::dense::tridiagonal_f32(out, x, nx, segs);
     }
-    fn flush(v: &mut [Self], below: Self) {
-        super::dense::flush_f32(v, below);
+    fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
+        super::dense::flush_f32(dst, src, below);
     }
     #[allow(clippy::cast_possible_truncation)]
     fn of(v: f64) -> Self {
@@ -218,8 +219,8 @@ struct Prepared<T: Real> {
 /// column.
 struct Structured<T: Real> {
     blocks: Vec<(usize, DMatrix<T>)>,
-    /// `(first state, size, [a00, a01, a10, a11])` of each block of 1 or 2 states.
-    small: Vec<(usize, usize, [T; 4])>,
+    /// The runs of consecutive blocks of 1 or 2 states, as three diagonals.
+    small: Vec<Tridiagonal<T>>,
     g: DMatrix<T>,
     c: DMatrix<T>,
     d: DMatrix<T>,
@@ -247,32 +248,44 @@ impl<T: Real> Structured<T> {
         c: &DMatrix<f64>,
         d: &DMatrix<f64>,
     ) -> Option<Self> {
-        let bd = crate::lti::bdschur::block_diagonal_matrix(phi, BDSCHUR_COND_MAX).ok()?;
         let n = phi.nrows();
+        if n < 2 {
+            // Static gains and first-order systems: nothing to decouple.
+            return None;
+        }
+        let bd = crate::lti::bdschur::block_diagonal_matrix(phi, BDSCHUR_COND_MAX).ok()?;
         if 2 * bd.blocks.iter().map(|&(_, k)| k * k).sum::<usize>() > n * n {
             return None;
         }
         let cast = |m: &DMatrix<f64>| m.map(T::of);
-        let (small, large): (Vec<_>, Vec<_>) =
-            bd.blocks.iter().partition(|&&(_, k)| k <= SMALL_BLOCK);
+        let large = bd.blocks.iter().filter(|&&(_, k)| k > SMALL_BLOCK);
+        let mut small: Vec<Tridiagonal<T>> = Vec::new();
+        for &(r, k) in bd.blocks.iter().filter(|&&(_, k)| k <= SMALL_BLOCK) {
+            let seg = match small.last_mut() {
+                Some(sg) if sg.start + sg.dg.len() == r => sg,
+                _ => {
+                    small.push(Tridiagonal {
+                        start: r,
+                        dg: Vec::new(),
+                        lo: Vec::new(),
+                        up: Vec::new(),
+                    });
+                    small.last_mut().expect("just pushed")
+                }
+            };
+            let at = |i: usize, j: usize| T::of(bd.a[(r + i, r + j)]);
+            for i in 0..k {
+                seg.dg.push(at(i, i));
+                seg.lo.push(if i > 0 { at(i, i - 1) } else { T::zero() });
+                seg.up
+                    .push(if i + 1 < k { at(i, i + 1) } else { T::zero() });
+            }
+        }
         Some(Self {
             blocks: large
-                .iter()
-                .map(|&&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).into_owned())))
+                .map(|&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).into_owned())))
                 .collect(),
-            small: small
-                .iter()
-                .map(|&&(r, k)| {
-                    let at = |i: usize, j: usize| {
-                        if i < k && j < k {
-                            T::of(bd.a[(r + i, r + j)])
-                        } else {
-                            T::zero()
-                        }
-                    };
-                    (r, k, [at(0, 0), at(0, 1), at(1, 0), at(1, 1)])
-                })
-                .collect(),
+            small,
             g: cast(&(&bd.inverse * g)),
             c: cast(&(c * &bd.transform)),
             d: cast(d),
@@ -301,7 +314,7 @@ impl<T: Real> Structured<T> {
                 true,
             );
         }
-        T::small_blocks(xn.as_mut_slice(), x.as_slice(), nx, &self.small);
+        T::tridiagonal(xn.as_mut_slice(), x.as_slice(), nx, &self.small);
     }
 }
 

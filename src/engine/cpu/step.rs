@@ -16,11 +16,13 @@ use nalgebra::DMatrix;
 /// Outputs (with their run indices) and histories of one block.
 pub(super) type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 
-/// Sets the entries of `m` smaller in magnitude than [`Real::FLUSH_BELOW`] to zero (when `on`).
-pub(super) fn flush_tiny<T: Real>(m: &mut DMatrix<T>, on: bool) {
-    let t = T::FLUSH_BELOW;
-    if on {
-        T::flush(m.as_mut_slice(), t);
+/// Makes the new state `xn` the current state `x`: copied with the entries smaller in magnitude
+/// than [`Real::FLUSH_BELOW`] set to zero when `flush`, swapped otherwise.
+pub(super) fn commit<T: Real>(x: &mut DMatrix<T>, xn: &mut DMatrix<T>, flush: bool) {
+    if flush {
+        T::flush_into(x.as_mut_slice(), xn.as_slice(), T::FLUSH_BELOW);
+    } else {
+        std::mem::swap(x, xn);
     }
 }
 
@@ -80,8 +82,7 @@ impl<T: Real> SubState<T> {
                 mul_add(&mut self.xn, &s.sys.b, &self.inp);
             }
         }
-        std::mem::swap(&mut self.x, &mut self.xn);
-        flush_tiny(&mut self.x, flush);
+        commit(&mut self.x, &mut self.xn, flush);
     }
 }
 
@@ -586,8 +587,7 @@ impl<'a, T: Real> Block<'a, T> {
                 mul_add(&mut self.xn, &self.plant.g, &self.v);
             }
         }
-        std::mem::swap(&mut self.x, &mut self.xn);
-        flush_tiny(&mut self.x, self.prep.flush);
+        commit(&mut self.x, &mut self.xn, self.prep.flush);
         for (i, cs) in self.ctrl.iter_mut().enumerate() {
             let cr = &self.prep.ctrls[i];
             if k.is_multiple_of(cr.sys.every) {
@@ -642,15 +642,22 @@ mod tests {
         assert_eq!(<f64 as Real>::of(1e-199), 1e-199);
         let sub = f32::MIN_POSITIVE / 4.0;
         assert!(sub.is_subnormal());
-        let mut m = DMatrix::<f32>::from_column_slice(2, 3, &[sub, -5e-31, 2e-30, 1.0, -0.0, -7.5]);
-        flush_tiny(&mut m, true);
-        assert_eq!(m.as_slice(), &[0.0, 0.0, 2e-30, 1.0, 0.0, -7.5]);
-        assert!(m.iter().all(|v| !v.is_subnormal()));
-        let mut d = DMatrix::<f64>::from_column_slice(1, 3, &[1e-310, -1e-250, 1e-40]);
-        flush_tiny(&mut d, false);
-        assert_eq!(d.as_slice(), &[1e-310, -1e-250, 1e-40]);
-        flush_tiny(&mut d, true);
-        assert_eq!(d.as_slice(), &[0.0, 0.0, 1e-40]);
+        let mut xn =
+            DMatrix::<f32>::from_column_slice(2, 3, &[sub, -5e-31, 2e-30, 1.0, -0.0, -7.5]);
+        let mut x = DMatrix::<f32>::zeros(2, 3);
+        commit(&mut x, &mut xn, true);
+        assert_eq!(x.as_slice(), &[0.0, 0.0, 2e-30, 1.0, 0.0, -7.5]);
+        assert!(x.iter().all(|v| !v.is_subnormal()));
+        // NaN (a diverging state) is kept, not flushed.
+        let mut xn = DMatrix::<f64>::from_column_slice(1, 4, &[1e-310, -1e-250, 1e-40, f64::NAN]);
+        let mut x = DMatrix::<f64>::zeros(1, 4);
+        commit(&mut x, &mut xn, false);
+        assert_eq!(&x.as_slice()[..3], &[1e-310, -1e-250, 1e-40]);
+        let mut x = DMatrix::<f64>::zeros(1, 4);
+        let mut xn = DMatrix::<f64>::from_column_slice(1, 4, &[1e-310, -1e-250, 1e-40, f64::NAN]);
+        commit(&mut x, &mut xn, true);
+        assert_eq!(&x.as_slice()[..3], &[0.0, 0.0, 1e-40]);
+        assert!(x[(0, 3)].is_nan());
     }
 
     /// A decaying state stepped in f32 reaches exactly zero instead of lingering subnormal.
@@ -661,8 +668,7 @@ mod tests {
         let mut xn = x.clone();
         for _ in 0..200 {
             mul(&mut xn, &a, &x);
-            std::mem::swap(&mut x, &mut xn);
-            flush_tiny(&mut x, true);
+            commit(&mut x, &mut xn, true);
             assert!(x.iter().all(|v| !v.is_subnormal()));
         }
         // 0.5^200 = 6e-61: far below the flush level, so exactly zero.
