@@ -567,3 +567,106 @@ fn absurd_thread_counts_are_capped_not_hung() {
     let read = |d: &str| std::fs::read_to_string(dir.path().join(d).join("scenarios.csv")).unwrap();
     assert_eq!(read("many"), read("one"));
 }
+
+/// `sweep synth`'s MDF options (issue 14): a missing, malformed or directory `--mdfs-for` bundle,
+/// an unknown `--mdf-design`, an `--mdf-table` or `--out` that cannot be written. Each is refused
+/// before any synthesis: one line naming what is wrong, exit code 2, neither the bundle nor the
+/// table written.
+#[test]
+fn synth_mdf_option_bad_inputs_give_one_line_exit_2_and_no_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/bundles/reference.json");
+    let bad_json = dir.path().join("bad.json");
+    std::fs::write(&bad_json, "{\"name\": \"x\", ").unwrap();
+    let not_a_bundle = dir.path().join("not_a_bundle.json");
+    std::fs::write(&not_a_bundle, "{\"name\": \"x\"}").unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let table_under_file = file.join("mdf.csv");
+    let table_dir = dir.path().join("a_dir");
+    std::fs::create_dir(&table_dir).unwrap();
+    let out = dir.path().join("out_should_not_exist.json");
+    let table = dir.path().join("table_should_not_exist.csv");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--mdfs-for".into(), "/nonexistent/bundle.json".into()],
+            "nonexistent",
+        ),
+        (vec!["--mdfs-for".into(), s(&bad_json)], "bad.json"),
+        (vec!["--mdfs-for".into(), s(&not_a_bundle)], "not_a_bundle"),
+        (vec!["--mdfs-for".into(), s(&table_dir)], "a_dir"),
+        (
+            vec!["--mdf-design".into(), "approximate".into()],
+            "approximate",
+        ),
+        (vec!["--mdf-design".into(), "".into()], "mdf-design"),
+        (
+            vec![
+                "--mdfs-for".into(),
+                reference.into(),
+                "--mdf-table".into(),
+                s(&table_under_file),
+            ],
+            "mdf.csv",
+        ),
+        (
+            vec![
+                "--mdfs-for".into(),
+                reference.into(),
+                "--mdf-table".into(),
+                s(&table_dir),
+            ],
+            "a_dir",
+        ),
+        // Without --mdfs-for the check must come before the minutes of the full synthesis.
+        (vec!["--mdf-table".into(), s(&table_under_file)], "mdf.csv"),
+        (
+            vec![
+                "--mdfs-for".into(),
+                reference.into(),
+                "--out".into(),
+                s(&file.join("b.json")),
+            ],
+            "b.json",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut a: Vec<&str> = vec!["synth"];
+        a.extend(args.iter().map(String::as_str));
+        if !args.iter().any(|x| x == "--out") {
+            a.extend(["--out", out.to_str().unwrap()]);
+        }
+        if !args.iter().any(|x| x == "--mdf-table") {
+            a.extend(["--mdf-table", table.to_str().unwrap()]);
+        }
+        let t0 = std::time::Instant::now();
+        let o = sweep(&a, dir.path());
+        let err = stderr(&o);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{args:?}: exit {:?}, stderr {err}",
+            o.status.code()
+        );
+        assert_eq!(
+            err.trim().lines().count(),
+            1,
+            "{args:?}: not one line: {err}"
+        );
+        assert!(
+            err.to_lowercase().contains(&needle.to_lowercase()),
+            "{args:?}: '{err}' does not name '{needle}'"
+        );
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+        assert!(o.stdout.is_empty(), "{args:?}");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+        assert!(!table.exists(), "{args:?} wrote {}", table.display());
+        assert!(!table_under_file.exists() && table_dir.read_dir().unwrap().next().is_none());
+        assert!(
+            t0.elapsed().as_secs_f64() < 10.0,
+            "{args:?}: refused only after {:.1} s (synthesis ran?)",
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}

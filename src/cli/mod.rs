@@ -63,6 +63,10 @@ enum Command {
 pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     let cli = match Cli::try_parse_from(args) {
         Ok(c) => c,
+        Err(e) if e.use_stderr() && is_bad_value(e.kind()) => {
+            eprintln!("{}", one_line(&e.render().to_string()));
+            return 2;
+        }
         Err(e) => {
             let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
@@ -86,5 +90,39 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
             eprintln!("error: {e}");
             e.exit_code()
         }
+    }
+}
+
+/// A value clap refused (an unknown `--mdf-design`, `--backend`, ...): reported on one line.
+fn is_bad_value(kind: clap::error::ErrorKind) -> bool {
+    use clap::error::ErrorKind;
+    matches!(kind, ErrorKind::InvalidValue | ErrorKind::ValueValidation)
+}
+
+/// clap's rendering of such an error (`error: invalid value 'x' for '--a <A>'`, the possible values
+/// on the next line, then a pointer to `--help`) joined into one line, the pointer left out.
+fn one_line(rendered: &str) -> String {
+    rendered
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_value_enum_value_is_one_line_and_exit_2() {
+        let e = Cli::try_parse_from(["sweep", "synth", "--mdf-design", "approximate"]).unwrap_err();
+        assert!(is_bad_value(e.kind()));
+        let l = one_line(&e.render().to_string());
+        assert!(!l.contains('\n'), "{l}");
+        assert!(
+            l.contains("approximate") && l.contains("noise-aware"),
+            "{l}"
+        );
     }
 }
