@@ -670,3 +670,63 @@ fn synth_mdf_option_bad_inputs_give_one_line_exit_2_and_no_files() {
         );
     }
 }
+
+/// `sweep synth --mdfs-for` (exact design; seconds, no GLA synthesis): a bundle with new MDFs for
+/// the same cases, the controllers, evaluator and switching kept, the design named in the
+/// provenance, and no table unless asked for.
+#[test]
+fn synth_mdfs_for_replaces_only_the_mdfs() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = concat!(env!("CARGO_MANIFEST_DIR"), "/bundles/reference.json");
+    let o = sweep(
+        &[
+            "synth",
+            "--mdfs-for",
+            reference,
+            "--mdf-design",
+            "exact",
+            "--out",
+            "b.json",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    let r = gustsweep::bundle::Bundle::load(Path::new(reference)).unwrap();
+    let b = gustsweep::bundle::Bundle::load(&dir.path().join("b.json")).unwrap();
+    assert!(b.has_mdfs());
+    assert_eq!(b.case_labels(), r.case_labels());
+    assert_eq!(b.evaluator, r.evaluator);
+    assert_eq!(b.switching, r.switching);
+    assert_eq!(b.mass_grid.len(), r.mass_grid.len());
+    let close = |x: &gustsweep::lti::Mat, y: &gustsweep::lti::Mat| {
+        x.shape() == y.shape()
+            && x.iter()
+                .zip(y.iter())
+                .all(|(u, v)| (u - v).abs() <= 1e-12 * u.abs().max(1.0))
+    };
+    for (cb, cr) in b.cases.iter().zip(&r.cases) {
+        let (kb, kr) = (
+            cb.controller.as_ref().unwrap(),
+            cr.controller.as_ref().unwrap(),
+        );
+        assert!(
+            close(kb.a(), kr.a()) && close(kb.b(), kr.b()),
+            "{}",
+            cb.label
+        );
+        assert!(
+            close(kb.c(), kr.c()) && close(kb.d(), kr.d()),
+            "{}",
+            cb.label
+        );
+    }
+    let design = &b.provenance.extra["mdf_design"];
+    assert_eq!(design["method"], "exact", "{design}");
+    assert!(
+        b.provenance.description.contains("--mdfs-for"),
+        "{}",
+        b.provenance.description
+    );
+}
