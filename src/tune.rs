@@ -294,6 +294,8 @@ pub struct TuneResult {
     pub evaluated: Vec<Evaluated>,
     /// Index of the chosen candidate.
     pub best: usize,
+    /// Time of the detection step [s] ([`TuneOptions::exc_t_s`]).
+    pub exc_t_s: f64,
 }
 
 /// Runs one candidate: noise-free runs for the envelope, then every (noise factor, case, seed).
@@ -446,6 +448,7 @@ pub fn tune(
         gaps,
         evaluated,
         best,
+        exc_t_s: opts.exc_t_s,
     })
 }
 
@@ -522,7 +525,9 @@ impl TuneResult {
         s
     }
 
-    /// The bundle with the chosen setting (and normalised MDFs if chosen).
+    /// The bundle with the chosen setting (and normalised MDFs if chosen); the chosen detection
+    /// step goes into the provenance as [`EXCITATION_KEY`], which the main sweep takes as its
+    /// default excitation ([`bundle_excitation`]).
     pub fn tuned_bundle(&self, bundle: &Bundle) -> Result<Bundle, String> {
         let c = &self.evaluated[self.best].candidate;
         let mut b = if c.normalised {
@@ -535,10 +540,65 @@ impl TuneResult {
         b.provenance.extra.insert(
             "detection_tuning".into(),
             serde_json::Value::String(format!(
-                "sweep tune: {} (the step is a sweep setting: scenario file [excitation] u_ail_step_deg)",
+                "sweep tune: {} (the step: {EXCITATION_KEY}, the main sweep's default excitation; a scenario file's [excitation] overrides it)",
                 c.label()
             )),
         );
+        b.provenance.extra.insert(
+            EXCITATION_KEY.into(),
+            serde_json::json!({
+                // Rounded to 1e-9 deg: 3 deg, not the 3.0000000000000004 of deg -> rad -> deg.
+                "u_ail_step_deg": (c.exc_u_ail_rad.to_degrees() * 1e9).round() / 1e9,
+                "t_step_s": self.exc_t_s,
+            }),
+        );
         Ok(b)
+    }
+}
+
+/// The provenance key of the detection excitation a bundle was tuned with (`sweep tune
+/// --write-bundle`): `{"u_ail_step_deg": 3.0, "t_step_s": 1.0}`.
+pub const EXCITATION_KEY: &str = "detection_excitation";
+
+/// The detection excitation recorded in a bundle's provenance ([`EXCITATION_KEY`]), if any; an
+/// entry that is not two finite numbers (step >= 0, time >= 0) is an error naming the key.
+pub fn bundle_excitation(bundle: &Bundle) -> Result<Option<crate::scenario::Excitation>, String> {
+    let Some(v) = bundle.provenance.extra.get(EXCITATION_KEY) else {
+        return Ok(None);
+    };
+    let num = |k: &str| {
+        v.get(k)
+            .and_then(serde_json::Value::as_f64)
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| {
+                format!("bundle provenance {EXCITATION_KEY}.{k}: expected a finite number >= 0, got {v}")
+            })
+    };
+    Ok(Some(crate::scenario::Excitation {
+        u_ail_step_rad: num("u_ail_step_deg")?.to_radians(),
+        t_step_s: num("t_step_s")?,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recorded_excitation_is_read_back_and_a_bad_one_refused() {
+        let mut b = crate::synth::reference_bundle().unwrap();
+        assert_eq!(bundle_excitation(&b).unwrap(), None);
+        b.provenance.extra.insert(
+            EXCITATION_KEY.into(),
+            serde_json::json!({"u_ail_step_deg": 3.0, "t_step_s": 1.0}),
+        );
+        let e = bundle_excitation(&b).unwrap().unwrap();
+        assert!((e.u_ail_step_rad - 3f64.to_radians()).abs() < 1e-15 && e.t_step_s == 1.0);
+        b.provenance.extra.insert(
+            EXCITATION_KEY.into(),
+            serde_json::json!({"u_ail_step_deg": -1.0, "t_step_s": 1.0}),
+        );
+        let err = bundle_excitation(&b).unwrap_err();
+        assert!(err.contains("detection_excitation.u_ail_step_deg"), "{err}");
     }
 }

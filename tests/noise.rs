@@ -388,4 +388,8 @@ fn tuning_finds_a_detection_that_survives_a_tenth_of_the_typical_noise() {
     let tuned = res.tuned_bundle(b).unwrap();
     tuned.validate().unwrap();
     assert_eq!(tuned.evaluator, best.candidate.evaluator);
+    // The chosen step travels with the bundle (the main sweep's default excitation).
+    let e = gustsweep::tune::bundle_excitation(&tuned).unwrap().unwrap();
+    assert!((e.u_ail_step_rad - best.candidate.exc_u_ail_rad).abs() < 1e-15);
+    assert_eq!(gustsweep::tune::bundle_excitation(b).unwrap(), None);
 }

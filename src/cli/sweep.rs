@@ -221,6 +221,20 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
         defaults.push(ControllerMode::Robust);
     }
     let mut over = cli.over(file);
+    // A bundle tuned by `sweep tune --write-bundle` carries its detection step; a scenario file's
+    // [excitation] still wins.
+    if over.excitation.is_none() {
+        if let Some(e) = crate::tune::bundle_excitation(&bundle).map_err(CliError::bad)? {
+            if !a.quiet {
+                eprintln!(
+                    "note: detection step {} deg at {} s, as the bundle was tuned (a scenario file's [excitation] overrides it)",
+                    crate::format::fmt_num(e.u_ail_step_rad.to_degrees()),
+                    crate::format::fmt_num(e.t_step_s)
+                );
+            }
+            over.excitation = Some(e);
+        }
+    }
     // Discrete plants run at their own sample time: it is the default step, and another is refused.
     if let Some(pdt) = bundle.plant_dt() {
         match over.dt_s {

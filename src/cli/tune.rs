@@ -29,8 +29,8 @@ pub struct TuneArgs {
     /// for a first look.
     #[arg(long)]
     quick: bool,
-    /// Detection step heights to try [deg], comma-separated (default 1,3; the first goes with the
-    /// bundle's own setting).
+    /// Detection step heights to try [deg], comma-separated (default 1,3, or the step a tuned bundle
+    /// records first; the first goes with the bundle's own setting).
     #[arg(long)]
     step_deg: Option<String>,
     /// Evaluator forgetting factors lambda to try [1/s], comma-separated (default 0.05,0.2,1).
@@ -76,6 +76,16 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
             .into_iter()
             .map(f64::to_radians)
             .collect();
+    } else if let Some(e) = crate::tune::bundle_excitation(&bundle).map_err(CliError::bad)? {
+        // A tuned bundle's own setting is scored with its own step (first), then the defaults.
+        let mut steps = vec![e.u_ail_step_rad];
+        steps.extend(
+            opts.exc_u_ail_rad
+                .iter()
+                .filter(|&&x| (x - e.u_ail_step_rad).abs() > 1e-12),
+        );
+        opts.exc_u_ail_rad = steps;
+        opts.exc_t_s = e.t_step_s;
     }
     if let Some(s) = &a.lambda {
         opts.lambdas = list(s, "--lambda")?;
