@@ -212,11 +212,10 @@ struct Prepared<T: Real> {
 }
 
 /// A discrete system (a plant slot, an MDF, a controller) in block-diagonal coordinates `x = T z`:
-/// `Phi_z = T^-1 Phi T` block diagonal,
-/// `G_z = T^-1 G`, `C_z = C T`, `D` unchanged. Diagonal blocks of 3 states and more are stored as
-/// their own small matrices and stepped with the dense kernel on the block's rows; the 1 x 1 and
-/// 2 x 2 blocks (real and complex-pair modes: most of them) as plain coefficients, stepped column by
-/// column.
+/// `Phi_z = T^-1 Phi T` block diagonal, `G_z = T^-1 G`, `C_z = C T`, `D` unchanged. Diagonal blocks
+/// of 3 states and more are stored as their own small matrices and stepped with the dense kernel on
+/// the block's rows; the runs of 1 x 1 and 2 x 2 blocks (real and complex-pair modes: most of them)
+/// as three diagonals, vectorised along a column's states.
 struct Structured<T: Real> {
     blocks: Vec<(usize, DMatrix<T>)>,
     /// The runs of consecutive blocks of 1 or 2 states, as three diagonals.
