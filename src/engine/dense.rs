@@ -16,6 +16,9 @@
 //! other columns share the block, so a run gives the same bits in any block (and so in any shard). FMA
 //! is exactly rounded and lanes are independent, so the vector width chosen at run time does not change
 //! the bits either.
+//!
+//! Beside the products, two element-wise kernels compiled for the same targets: [`Tridiagonal`]
+//! segments (the 1 x 1 and 2 x 2 blocks of a block-diagonal system) and the flush of tiny states.
 
 use multiversion::multiversion;
 
