@@ -5,7 +5,7 @@ use super::common::CliError;
 use crate::bundle::Bundle;
 use crate::detect::{self, DetectOptions, StudyOptions};
 use crate::detect_report;
-use crate::synth::mdf::{MdfMethod, NoiseAwareOptions};
+use crate::synth::mdf::{MdfMethod, MdfSynthesis, NoiseAwareChoice, NoiseAwareOptions};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -117,16 +117,7 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::Runtime(e.to_string()))?;
     write_table(a, table)?;
     if !a.quiet {
-        print_noise_aware(&b, &choices);
-        for (d, c) in syn.designs.iter().zip(&b.cases) {
-            eprintln!(
-                "MDF {}: {} states (full {}), ||R_ii||/min||R_ij|| = {:.2e}",
-                c.label,
-                d.filter.n_states(),
-                d.full_order(),
-                d.r_ii_reduced.unwrap_or(d.r_ii_full) / d.r_ij_min
-            );
-        }
+        print_mdfs(&b, &syn, &choices);
         for d in gla.cases.iter().chain(std::iter::once(&gla.robust)) {
             eprintln!(
                 "GLA {}: f = {:.3} ({} starts, {} iterations, {:.1} s)",
@@ -165,16 +156,7 @@ fn run_mdfs_only(
         .map_err(|e| CliError::Runtime(e.to_string()))?;
     write_table(a, table)?;
     if !a.quiet {
-        print_noise_aware(&b, &choices);
-        for (d, c) in syn.designs.iter().zip(&b.cases) {
-            eprintln!(
-                "MDF {}: {} states (full {}), ||R_ii||/min||R_ij|| = {:.2e}",
-                c.label,
-                d.filter.n_states(),
-                d.full_order(),
-                d.r_ii_reduced.unwrap_or(d.r_ii_full) / d.r_ij_min
-            );
-        }
+        print_mdfs(&b, &syn, &choices);
         eprintln!(
             "MDF synthesis ({}) {:.1} s; wrote {} (sha256 {sha})",
             method.label(),
@@ -231,7 +213,21 @@ fn write_table(
     Ok(())
 }
 
-fn print_noise_aware(b: &Bundle, choices: &[crate::synth::mdf::NoiseAwareChoice]) {
+/// The noise-aware choices (when any) and the order and decoupling ratio of every filter of `b`.
+fn print_mdfs(b: &Bundle, syn: &MdfSynthesis, choices: &[NoiseAwareChoice]) {
+    print_noise_aware(b, choices);
+    for (d, c) in syn.designs.iter().zip(&b.cases) {
+        eprintln!(
+            "MDF {}: {} states (full {}), ||R_ii||/min||R_ij|| = {:.2e}",
+            c.label,
+            d.filter.n_states(),
+            d.full_order(),
+            d.r_ii_reduced.unwrap_or(d.r_ii_full) / d.r_ij_min
+        );
+    }
+}
+
+fn print_noise_aware(b: &Bundle, choices: &[NoiseAwareChoice]) {
     for (c, ch) in b.cases.iter().zip(choices) {
         eprintln!(
             "noise-aware MDF {}: observer weight {}, low-pass {} Hz, gap/noise (grid) {:.3} (exact design's {})",

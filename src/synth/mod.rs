@@ -211,11 +211,7 @@ pub fn note_noise_aware(b: &mut Bundle, choices: &[mdf::NoiseAwareChoice]) {
                 "{}: observer weight {}, low-pass {}",
                 c.label,
                 ch.observer_weight,
-                if ch.lowpass_hz == 0.0 {
-                    "none".to_string()
-                } else {
-                    format!("{} Hz", ch.lowpass_hz)
-                }
+                lowpass_label(ch.lowpass_hz)
             )
         })
         .collect();
@@ -478,12 +474,18 @@ pub fn mdf_noise_table(rows: &[MdfNoiseRow]) -> String {
             r.gap_min,
             r.gap_over_noise,
             r.observer_weight,
-            if r.lowpass_hz == 0.0 {
-                "none".to_string()
-            } else {
-                format!("{} Hz", r.lowpass_hz)
-            }
+            lowpass_label(r.lowpass_hz)
         ));
     }
     s
+}
+
+/// A noise-aware filter's residual low-pass as the provenance and the table write it: `none`
+/// (0 Hz) or its corner frequency, e.g. `10 Hz`.
+fn lowpass_label(hz: f64) -> String {
+    if hz == 0.0 {
+        "none".to_string()
+    } else {
+        format!("{hz} Hz")
+    }
 }
