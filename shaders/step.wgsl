@@ -93,7 +93,7 @@ struct BatchHeader {
     turb: u32,
     n_turb: u32,
     k_detect: u32,
-    _pad: u32,
+    case_mass: u32,
 }
 
 struct RunParams {
@@ -118,6 +118,9 @@ struct RunParams {
     unstable: u32,
     seed: u32,
     turb_slot: u32,
+    // 0: a step; n > 0: the square wave +-exc_u_ail_rad from k_exc on, changing sign every n steps.
+    exc_half_period: u32,
+    _pad: u32,
 }
 
 struct RunOutput {
@@ -355,6 +358,17 @@ fn tip_mass_at(r: RunParams, t: f32) -> f32 {
     return (1.0 - f) * r.mass_from_kg + f * r.mass_to_kg;
 }
 
+// Design case nearest a tip mass [kg], the first on a tie (trajectory.rs nearest_case).
+fn nearest_case(m: f32) -> u32 {
+    var best = 0u;
+    for (var i = 1u; i < hdr.n_cases; i++) {
+        if abs(data[hdr.case_mass + i] - m) < abs(data[hdr.case_mass + best] - m) {
+            best = i;
+        }
+    }
+    return best;
+}
+
 struct GridW {
     i: u32,
     j: u32,
@@ -527,8 +541,13 @@ fn commands_and_peaks(k: u32, col: u32, pd: u32, pdb: u32, interp: bool, w0: f32
             }
         }
     }
+    // The detection excitation (batch.rs RunParams::excitation_at).
     if k >= a.k_exc {
-        u.x += r.exc_u_ail_rad;
+        if r.exc_half_period == 0u || ((k - a.k_exc) / r.exc_half_period) % 2u == 0u {
+            u.x += r.exc_u_ail_rad;
+        } else {
+            u.x -= r.exc_u_ail_rad;
+        }
     }
     let up = vec2<f32>(fget(l.u, col), fget(l.u + 1u, col));
     if r.rate_limit_rad_s >= 0.0 {
@@ -591,7 +610,8 @@ fn commands_and_peaks(k: u32, col: u32, pd: u32, pdb: u32, interp: bool, w0: f32
 // Step 5 after the MDFs, for one column: evaluators (Eq. 19-20), argmin, low-pass switching (Eq. 21-22).
 // Delta form x + ((Phi - 1) x + ...) of the same exact discretisation: with Phi ~ 1 it keeps the f32
 // result close to the f64 reference.
-fn evaluate_and_switch(k: u32, col: u32) {
+// tc: the true case of this step (cpu step.rs: the case nearest the tip mass during a ramp).
+fn evaluate_and_switch(k: u32, col: u32, tc: u32) {
     let l = plan.l;
     let nc = hdr.n_cases;
     for (var i = 0u; i < nc; i++) {
@@ -611,7 +631,7 @@ fn evaluate_and_switch(k: u32, col: u32) {
     uset(l.best, col, b);
     if k >= hdr.k_detect {
         uset(l.nsw, col, uget(l.nsw, col) + select(0u, 1u, b != prev));
-        uset(l.ncor, col, uget(l.ncor, col) + select(0u, 1u, b == runs[col].true_case));
+        uset(l.ncor, col, uget(l.ncor, col) + select(0u, 1u, b == tc));
     }
     for (var i = 0u; i < nc; i++) {
         let star = select(0.0, 1.0, i == b);
@@ -791,7 +811,11 @@ fn run_steps(lid: u32, col0: u32, g: u32, col: u32, lead: RunParams, use_ctrl: b
             }
             sync(coop);
             if g == 0u {
-                evaluate_and_switch(k, col);
+                var tc = runs[col].true_case;
+                if lead.slot == NO_SLOT {
+                    tc = nearest_case(tip_mass_at(lead, t));
+                }
+                evaluate_and_switch(k, col, tc);
             }
         }
 

@@ -25,6 +25,7 @@ fn sim_settings(spec: &SweepSpec, bundle: &Bundle) -> SimSettings {
         t_gust_s: spec.t_gust_s,
         exc_u_ail_rad: spec.excitation.u_ail_step_rad,
         exc_t_s: spec.excitation.t_step_s,
+        exc_period_s: spec.excitation.square_period_s,
         defl_limit_rad: spec.limits.deflection_rad,
         rate_limit_rad_s: spec.limits.rate_rad_s,
         noise: spec.env.noise.clone(),
@@ -100,7 +101,12 @@ pub fn grid_sha256(
         h.update("\n");
     }
     let modes: Vec<String> = modes.iter().map(|m| m.label(labels)).collect();
-    h.update(format!("modes {}\n{sim:?}\n", modes.join(",")));
+    // The square-wave period only when there is one, so that grids with a step keep their hashes.
+    let mut sim_text = format!("{sim:?}");
+    if sim.exc_period_s == 0.0 {
+        sim_text = sim_text.replace(", exc_period_s: 0.0", "");
+    }
+    h.update(format!("modes {}\n{sim_text}\n", modes.join(",")));
     // The load only when it is not the default, so that WRBM grids keep their hashes.
     if load != crate::signals::WRBM {
         h.update(format!("load {load}\n"));
@@ -554,6 +560,10 @@ impl Plan {
             driver: used.driver.clone(),
             precision: used.precision.label().to_string(),
             dt_s: self.sim.dt_s,
+            // Rounded to 1e-9 deg: 3 deg, not the 3.0000000000000004 of deg -> rad -> deg.
+            excitation_u_ail_deg: (self.sim.exc_u_ail_rad.to_degrees() * 1e9).round() / 1e9,
+            excitation_t_s: self.sim.exc_t_s,
+            excitation_period_s: self.sim.exc_period_s,
             steps: u64::from(batches.main.header.n_steps),
             n_scenarios: self.scenarios.len(),
             n_runs: self.runs.len(),

@@ -2,9 +2,11 @@
 //! to tune the parameters in an automated procedure", §V): the residual evaluator (alpha, beta,
 //! lambda of Eq. 19-20), the switching low-pass (omega_0, zeta of Eq. 21-22) and a noise-aware
 //! normalisation of the residuals are swept on the engine, in closed loop (mmac) with engine-native
-//! sensor noise over realisations and the design cases, and scored by the fraction of time the
-//! correct case is selected and the number of switches, under the constraint that the noise-free
-//! WRBM envelope does not get worse.
+//! sensor noise over realisations and mass conditions (the design cases, intermediate constant
+//! masses and tip-mass ramps), and scored by the fraction of time the correct case (the design case
+//! nearest the tip mass at each step) is selected and the number of switches, under the constraint
+//! that the noise-free WRBM envelope (every condition, every gust length of the main job) does not
+//! get worse.
 //!
 //! The normalisation divides each MDF's residual by its rms under the typical sensor noise alone
 //! (`noise_gains`, exact: the discrete H2 norm of the filter from the noise-weighted measured
@@ -92,23 +94,35 @@ pub struct Candidate {
     pub switching: SwitchingParams,
     /// Residuals normalised by their noise gains.
     pub normalised: bool,
-    /// Detection step on u_ail [rad] (a sweep setting, not part of the bundle).
+    /// Detection step (square-wave amplitude) on u_ail [rad] (a sweep setting, recorded in the
+    /// tuned bundle's provenance).
     pub exc_u_ail_rad: f64,
+    /// 0: the excitation is a step; T > 0: the persistent square wave of period T [s].
+    pub exc_period_s: f64,
 }
 
 impl Candidate {
-    /// A one-line label: `alpha=2 beta=3 lambda=0.2 omega0=1 zeta=1 norm=no step=1deg`.
+    /// A one-line label: `alpha=2 beta=3 lambda=0.2 omega0=1 zeta=1 norm=no step=1deg` (or
+    /// `square=1deg/4s` for the square wave).
     pub fn label(&self) -> String {
         let (e, s) = (&self.evaluator, &self.switching);
+        let exc = crate::format::fmt_num(self.exc_u_ail_rad.to_degrees());
+        let exc = if self.exc_period_s > 0.0 {
+            format!(
+                "square={exc}deg/{}s",
+                crate::format::fmt_num(self.exc_period_s)
+            )
+        } else {
+            format!("step={exc}deg")
+        };
         format!(
-            "alpha={} beta={} lambda={} omega0={} zeta={} norm={} step={}deg",
+            "alpha={} beta={} lambda={} omega0={} zeta={} norm={} {exc}",
             e.alpha,
             e.beta,
             e.lambda_per_s,
             s.omega0_rad_s,
             s.zeta,
             if self.normalised { "yes" } else { "no" },
-            crate::format::fmt_num(self.exc_u_ail_rad.to_degrees())
         )
     }
 }
@@ -145,8 +159,60 @@ pub struct TuneOptions {
     pub exc_u_ail_rad: Vec<f64>,
     /// The step's time [s].
     pub exc_t_s: f64,
+    /// Excitation forms tried with every step height: 0 for the step, T > 0 for the persistent
+    /// square wave +-height of period T [s] (the first goes with the bundle's own setting).
+    pub exc_periods_s: Vec<f64>,
+    /// Intermediate constant tip masses [kg] scored beside the design cases; `None`: the points a
+    /// third and two thirds of the way between neighbouring design masses (400, 350, 250 and
+    /// 200 g for the reference family), where the nearest case is unambiguous.
+    pub intermediate_kg: Option<Vec<f64>>,
+    /// Tip-mass ramps scored beside the design cases; `None`: heaviest to lightest design mass
+    /// and back, each over [`DEFAULT_RAMP_S`] (inside the detection window, before the gust).
+    pub ramps: Option<Vec<MassSpec>>,
+    /// Gust half-lengths [m] of the noise-free envelope constraint (the main job's `4..20`).
+    pub hgusts_m: Vec<f64>,
+    /// A candidate is admissible only if, for every condition, its noise-free mmac envelope is at
+    /// most this fraction above the bundle's own setting's.
+    pub envelope_margin: f64,
     /// Worker threads.
     pub threads: usize,
+}
+
+/// The default ramps' start and duration [s]: 5 s to 13 s, after the detection window opens (4 s)
+/// and before the gust (15 s).
+pub const DEFAULT_RAMP_S: (f64, f64) = (5.0, 8.0);
+
+/// What a mass condition of the tuning is.
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+pub enum ConditionKind {
+    /// A design case at its own tip mass.
+    Design,
+    /// A constant tip mass between design cases.
+    Intermediate,
+    /// A tip-mass ramp.
+    Ramp,
+}
+
+impl ConditionKind {
+    /// The word in `tuning.csv`.
+    pub fn word(self) -> &'static str {
+        match self {
+            ConditionKind::Design => "design",
+            ConditionKind::Intermediate => "intermediate",
+            ConditionKind::Ramp => "ramp",
+        }
+    }
+}
+
+/// One mass condition of the tuning.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Condition {
+    /// The case label (design) or the mass label (`400g`, `ramp:450g..150g@8s+5s`).
+    pub label: String,
+    /// Design case, intermediate mass or ramp.
+    pub kind: ConditionKind,
+    /// The tip-mass trajectory.
+    pub mass: MassSpec,
 }
 
 impl TuneOptions {
@@ -170,8 +236,69 @@ impl TuneOptions {
             duration_s: 18.5,
             exc_u_ail_rad: vec![1f64.to_radians(), 3f64.to_radians()],
             exc_t_s: 1.0,
+            exc_periods_s: vec![0.0],
+            intermediate_kg: None,
+            ramps: None,
+            hgusts_m: crate::scenario::parse_range("4..20", "hgust")
+                .expect("the main job's gust range parses"),
+            envelope_margin: 0.005,
             threads,
         }
+    }
+
+    /// The mass conditions scored: the design cases (in case order), then the intermediate
+    /// masses, then the ramps.
+    pub fn conditions(&self, bundle: &Bundle) -> Vec<Condition> {
+        let case_kg = bundle.case_masses_kg();
+        let mut v: Vec<Condition> = bundle
+            .cases
+            .iter()
+            .map(|c| Condition {
+                label: c.label.clone(),
+                kind: ConditionKind::Design,
+                mass: MassSpec::constant(c.tip_mass_kg),
+            })
+            .collect();
+        let mut sorted = case_kg.clone();
+        sorted.sort_by(f64::total_cmp);
+        let thirds: Vec<f64> = sorted
+            .windows(2)
+            .rev()
+            .flat_map(|w| {
+                let d = w[1] - w[0];
+                // Rounded to the micro-gram so that 0.45 - 0.05 reads as 400g, not 399.99...g.
+                [w[1] - d / 3.0, w[0] + d / 3.0].map(|m| (m * 1e9).round() / 1e9)
+            })
+            .collect();
+        for &kg in self.intermediate_kg.as_ref().unwrap_or(&thirds) {
+            v.push(Condition {
+                label: crate::format::mass_label(kg),
+                kind: ConditionKind::Intermediate,
+                mass: MassSpec::constant(kg),
+            });
+        }
+        let (t0, dur) = DEFAULT_RAMP_S;
+        let ramps = match (&self.ramps, sorted.first(), sorted.last()) {
+            (Some(r), _, _) => r.clone(),
+            (None, Some(&lo), Some(&hi)) if hi > lo => [(hi, lo), (lo, hi)]
+                .iter()
+                .map(|&(from_kg, to_kg)| MassSpec {
+                    from_kg,
+                    to_kg,
+                    t_start_s: t0,
+                    duration_s: dur,
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        for m in ramps {
+            v.push(Condition {
+                label: m.label(),
+                kind: ConditionKind::Ramp,
+                mass: m,
+            });
+        }
+        v
     }
 
     /// Every candidate of the grid, the bundle's own setting (unnormalised) first.
@@ -181,6 +308,7 @@ impl TuneOptions {
             switching: bundle.switching,
             normalised: false,
             exc_u_ail_rad: self.exc_u_ail_rad.first().copied().unwrap_or(0.0),
+            exc_period_s: self.exc_periods_s.first().copied().unwrap_or(0.0),
         };
         // The evaluator and switching settings, in grid order (alpha, beta, lambda; omega_0, zeta).
         let mut evaluators = Vec::new();
@@ -208,18 +336,26 @@ impl TuneOptions {
             })
             .collect();
         let mut v = vec![base];
-        for &exc_u_ail_rad in &self.exc_u_ail_rad {
-            for &normalised in &self.normalise {
-                for &evaluator in &evaluators {
-                    for &switching in &switchings {
-                        let c = Candidate {
-                            evaluator,
-                            switching,
-                            normalised,
-                            exc_u_ail_rad,
-                        };
-                        if !v.contains(&c) {
-                            v.push(c);
+        let periods = if self.exc_periods_s.is_empty() {
+            vec![0.0]
+        } else {
+            self.exc_periods_s.clone()
+        };
+        for &exc_period_s in &periods {
+            for &exc_u_ail_rad in &self.exc_u_ail_rad {
+                for &normalised in &self.normalise {
+                    for &evaluator in &evaluators {
+                        for &switching in &switchings {
+                            let c = Candidate {
+                                evaluator,
+                                switching,
+                                normalised,
+                                exc_u_ail_rad,
+                                exc_period_s,
+                            };
+                            if !v.contains(&c) {
+                                v.push(c);
+                            }
                         }
                     }
                 }
@@ -229,39 +365,77 @@ impl TuneOptions {
     }
 }
 
+/// One condition's figures at one noise factor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConditionScore {
+    /// [`Condition::label`].
+    pub label: String,
+    /// [`Condition::kind`].
+    pub kind: ConditionKind,
+    /// Mean over realisations of the fraction of the detection window on the true case.
+    pub mean: f64,
+    /// Its minimum over realisations.
+    pub min: f64,
+    /// Mean number of switches of `s*` in the window.
+    pub switches: f64,
+}
+
 /// The score of one candidate at one noise factor.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Score {
     /// Noise factor.
     pub noise_factor: f64,
-    /// Per design case (label): mean over realisations of the fraction of the detection window
-    /// in which the correct case is selected, its minimum, and the mean number of switches.
-    pub per_case: Vec<(String, f64, f64, f64)>,
+    /// Per condition, in the order of [`TuneOptions::conditions`].
+    pub per_condition: Vec<ConditionScore>,
 }
 
 impl Score {
-    /// The smallest per-case mean fraction correct.
-    pub fn min_correct(&self) -> f64 {
-        self.per_case
+    fn over(&self, all: bool) -> impl Iterator<Item = &ConditionScore> {
+        self.per_condition
             .iter()
-            .map(|c| c.1)
+            .filter(move |c| all || c.kind == ConditionKind::Design)
+    }
+    /// The smallest mean fraction correct over the design cases.
+    pub fn min_correct(&self) -> f64 {
+        self.over(false)
+            .map(|c| c.mean)
             .fold(f64::INFINITY, f64::min)
     }
-    /// The largest per-case mean number of switches.
+    /// The largest mean number of switches over the design cases.
     pub fn max_switches(&self) -> f64 {
-        self.per_case.iter().map(|c| c.3).fold(0.0, f64::max)
+        self.over(false).map(|c| c.switches).fold(0.0, f64::max)
+    }
+    /// The smallest mean fraction correct over every condition.
+    pub fn min_correct_all(&self) -> f64 {
+        self.over(true)
+            .map(|c| c.mean)
+            .fold(f64::INFINITY, f64::min)
+    }
+    /// The largest mean number of switches over every condition.
+    pub fn max_switches_all(&self) -> f64 {
+        self.over(true).map(|c| c.switches).fold(0.0, f64::max)
+    }
+    fn detected(&self, all: bool) -> bool {
+        let (c, s) = if all {
+            (self.min_correct_all(), self.max_switches_all())
+        } else {
+            (self.min_correct(), self.max_switches())
+        };
+        c >= DETECTED_FRACTION && s <= FEW_SWITCHES
     }
 }
 
-/// A candidate's scores at every noise factor and its noise-free mmac envelope.
+/// A candidate's scores at every noise factor and its noise-free mmac envelopes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Evaluated {
     /// The setting.
     pub candidate: Candidate,
     /// Scores, in the order of [`TuneOptions::noise_factors`].
     pub scores: Vec<Score>,
-    /// Largest noise-free mmac WRBM peak over the design cases [N m].
-    pub envelope_nm: f64,
+    /// Per condition, the largest noise-free mmac WRBM peak over [`TuneOptions::hgusts_m`] [N m];
+    /// `None` where it was not needed (`tune` checks the constraint only down the ranking, until a
+    /// candidate passes).
+    pub envelopes_nm: Option<Vec<f64>>,
 }
 
 /// Detected: at least 95 % of the window correct on every case, at most 5 switches on average.
@@ -270,21 +444,41 @@ pub const DETECTED_FRACTION: f64 = 0.95;
 pub const FEW_SWITCHES: f64 = 5.0;
 
 impl Evaluated {
-    /// The largest noise factor at which every case is detected (0 if none; NaN never).
+    /// The largest noise factor at which every design case is detected (0 if none).
     pub fn detects_up_to(&self, factors: &[f64]) -> f64 {
+        self.up_to(factors, false)
+    }
+    /// The largest noise factor at which every condition (design cases, intermediate masses,
+    /// ramps) is detected (0 if none).
+    pub fn detects_all_up_to(&self, factors: &[f64]) -> f64 {
+        self.up_to(factors, true)
+    }
+    fn up_to(&self, factors: &[f64], all: bool) -> f64 {
         factors
             .iter()
             .zip(&self.scores)
-            .filter(|(_, s)| {
-                s.min_correct() >= DETECTED_FRACTION && s.max_switches() <= FEW_SWITCHES
-            })
+            .filter(|(_, s)| s.detected(all))
             .map(|(f, _)| *f)
             .fold(0.0, f64::max)
+    }
+    /// The largest noise-free mmac envelope over every condition [N m] (NaN if not computed).
+    pub fn envelope_nm(&self) -> f64 {
+        self.envelopes_nm
+            .as_ref()
+            .map_or(f64::NAN, |v| v.iter().copied().fold(0.0, f64::max))
+    }
+    /// Whether every condition's envelope is at most `margin` above `own`'s (`None` if either was
+    /// not computed).
+    pub fn envelope_within(&self, own: &Evaluated, margin: f64) -> Option<bool> {
+        let (e, o) = (self.envelopes_nm.as_ref()?, own.envelopes_nm.as_ref()?);
+        Some(e.iter().zip(o).all(|(e, o)| *e <= o * (1.0 + margin)))
     }
 }
 
 /// The result of a tuning sweep.
 pub struct TuneResult {
+    /// The mass conditions, in the order of every [`Score::per_condition`].
+    pub conditions: Vec<Condition>,
     /// Per design case, its MDF's residual rms under the typical noise alone.
     pub noise_gains: Vec<f64>,
     /// Per design case, its MDF's smallest gap `min_j!=i ||R_ij||_inf` to the other design cases
@@ -296,15 +490,12 @@ pub struct TuneResult {
     pub best: usize,
     /// Time of the detection step [s] ([`TuneOptions::exc_t_s`]).
     pub exc_t_s: f64,
+    /// [`TuneOptions::envelope_margin`].
+    pub envelope_margin: f64,
 }
 
-/// Runs one candidate: noise-free runs for the envelope, then every (noise factor, case, seed).
-fn evaluate(
-    bundle: &Bundle,
-    cand: &Candidate,
-    norm: &Bundle,
-    opts: &TuneOptions,
-) -> Result<Evaluated, EngineError> {
+/// The bundle a candidate runs: normalised MDFs if it asks for them, its evaluator and switching.
+fn candidate_bundle(bundle: &Bundle, cand: &Candidate, norm: &Bundle) -> Bundle {
     let mut b = if cand.normalised {
         norm.clone()
     } else {
@@ -312,83 +503,131 @@ fn evaluate(
     };
     b.evaluator = cand.evaluator;
     b.switching = cand.switching;
-    let case_kg = b.case_masses_kg();
-    let mut runs = Vec::new();
-    let spec = |kg: f64, env: RunEnv| RunSpec {
-        hgust_m: 8.0,
-        amplitude_mps: 1.0,
-        mass: MassSpec::constant(kg),
-        mode: RunMode::Mmac,
-        env,
-    };
-    for &kg in &case_kg {
-        runs.push(spec(kg, RunEnv::default()));
-    }
-    for &f in &opts.noise_factors {
-        for &kg in &case_kg {
-            for s in 1..=opts.seeds {
-                runs.push(spec(
-                    kg,
-                    RunEnv {
-                        seed: s,
-                        noise_scale: f,
-                        ..RunEnv::default()
-                    },
-                ));
-            }
-        }
-    }
+    b
+}
+
+/// Runs `runs` (mmac, 1 m/s gusts) with the candidate's bundle and detection step on the CPU (f64);
+/// returns the outputs and the detection window's length in steps.
+fn simulate(
+    b: &Bundle,
+    cand: &Candidate,
+    opts: &TuneOptions,
+    runs: &[RunSpec],
+) -> Result<(Vec<RunOutput>, f64), EngineError> {
     let sim = SimSettings {
         dt_s: opts.dt_s,
         duration_s: opts.duration_s,
         t_gust_s: opts.t_gust_s,
         exc_u_ail_rad: cand.exc_u_ail_rad,
         exc_t_s: opts.exc_t_s,
+        exc_period_s: cand.exc_period_s,
         defl_limit_rad: None,
         rate_limit_rad_s: None,
         noise: opts.noise.clone(),
     };
-    let batch = build_batch(&b, &runs, &sim)?;
+    let batch = build_batch(b, runs, &sim)?;
     let cpu = CpuBackend {
         threads: opts.threads.max(1),
         ..CpuBackend::default()
     };
-    let out: Vec<RunOutput> = cpu.simulate::<f64>(&batch, &[])?.outputs;
     let window = f64::from(batch.header.n_steps - batch.header.k_detect).max(1.0);
-    let nc = case_kg.len();
-    let envelope = out[..nc]
-        .iter()
-        .map(|o| o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm))
-        .fold(0.0, f64::max);
-    let mut scores = Vec::new();
-    let mut k = nc;
+    Ok((cpu.simulate::<f64>(&batch, &[])?.outputs, window))
+}
+
+fn mmac_run(mass: MassSpec, hgust_m: f64, env: RunEnv) -> RunSpec {
+    RunSpec {
+        hgust_m,
+        amplitude_mps: 1.0,
+        mass,
+        mode: RunMode::Mmac,
+        env,
+    }
+}
+
+/// Scores one candidate: every (noise factor, condition, seed) with the 1 m/s, H = 8 m gust.
+fn evaluate(
+    bundle: &Bundle,
+    cand: &Candidate,
+    norm: &Bundle,
+    conds: &[Condition],
+    opts: &TuneOptions,
+) -> Result<Evaluated, EngineError> {
+    let mut runs = Vec::new();
     for &f in &opts.noise_factors {
-        let mut per_case = Vec::new();
-        for c in &b.cases {
-            let o = &out[k..k + opts.seeds as usize];
-            k += opts.seeds as usize;
+        for c in conds {
+            for s in 1..=opts.seeds {
+                let env = RunEnv {
+                    seed: s,
+                    noise_scale: f,
+                    ..RunEnv::default()
+                };
+                runs.push(mmac_run(c.mass, 8.0, env));
+            }
+        }
+    }
+    let b = candidate_bundle(bundle, cand, norm);
+    let (out, window) = simulate(&b, cand, opts, &runs)?;
+    let mut chunks = out.chunks(opts.seeds as usize);
+    let mut scores = Vec::new();
+    for &f in &opts.noise_factors {
+        let mut per_condition = Vec::new();
+        for c in conds {
+            let o = chunks
+                .next()
+                .expect("one chunk per (noise factor, condition)");
             let fr: Vec<f64> = o.iter().map(|o| f64::from(o.n_correct) / window).collect();
-            let mean = fr.iter().sum::<f64>() / fr.len() as f64;
-            let min = fr.iter().copied().fold(f64::INFINITY, f64::min);
-            let sw = o.iter().map(|o| f64::from(o.n_switches)).sum::<f64>() / o.len() as f64;
-            per_case.push((c.label.clone(), mean, min, sw));
+            per_condition.push(ConditionScore {
+                label: c.label.clone(),
+                kind: c.kind,
+                mean: fr.iter().sum::<f64>() / fr.len() as f64,
+                min: fr.iter().copied().fold(f64::INFINITY, f64::min),
+                switches: o.iter().map(|o| f64::from(o.n_switches)).sum::<f64>() / o.len() as f64,
+            });
         }
         scores.push(Score {
             noise_factor: f,
-            per_case,
+            per_condition,
         });
     }
     Ok(Evaluated {
         candidate: cand.clone(),
         scores,
-        envelope_nm: envelope,
+        envelopes_nm: None,
     })
 }
 
-/// Sweeps every candidate. The chosen one detects every design case up to the largest noise factor
-/// (95 % correct, at most 5 switches), then has the best worst-case fraction correct at the largest
-/// noise factor, then the fewest switches; among those whose noise-free mmac envelope is at most
-/// 0.5 % above the bundle's own. `progress` gets (done, total).
+/// Per condition, the largest noise-free mmac WRBM peak over the gust lengths [N m].
+fn envelopes(
+    bundle: &Bundle,
+    cand: &Candidate,
+    norm: &Bundle,
+    conds: &[Condition],
+    opts: &TuneOptions,
+) -> Result<Vec<f64>, EngineError> {
+    let mut runs = Vec::new();
+    for c in conds {
+        for &h in &opts.hgusts_m {
+            runs.push(mmac_run(c.mass, h, RunEnv::default()));
+        }
+    }
+    let b = candidate_bundle(bundle, cand, norm);
+    let (out, _) = simulate(&b, cand, opts, &runs)?;
+    Ok(out
+        .chunks(opts.hgusts_m.len())
+        .map(|o| {
+            o.iter()
+                .map(|o| o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm))
+                .fold(0.0, f64::max)
+        })
+        .collect())
+}
+
+/// Sweeps every candidate. Among those whose noise-free mmac envelope is, for every condition, at
+/// most [`TuneOptions::envelope_margin`] above the bundle's own setting's, the chosen one detects
+/// every design case up to the largest noise factor (95 % correct, at most 5 switches), then every
+/// condition (intermediate masses and ramps too) up to the largest, then has the best worst-case
+/// fraction correct over every condition at the largest noise factor, then over the design cases,
+/// then the fewest switches. `progress` gets (done, total).
 pub fn tune(
     bundle: &Bundle,
     opts: &TuneOptions,
@@ -400,9 +639,10 @@ pub fn tune(
     if !bundle.has_controllers() {
         return Err("the bundle has no GLA controllers: mmac cannot run".into());
     }
-    if opts.seeds == 0 || opts.noise_factors.is_empty() {
-        return Err("tuning needs at least one seed and one noise factor".into());
+    if opts.seeds == 0 || opts.noise_factors.is_empty() || opts.hgusts_m.is_empty() {
+        return Err("tuning needs at least one seed, one noise factor and one gust length".into());
     }
+    let conds = opts.conditions(bundle);
     let gains = noise_gains(bundle, &opts.noise, opts.dt_s)?;
     let norm = normalised(bundle, &gains)?;
     let nc = bundle.cases.len();
@@ -421,49 +661,82 @@ pub fn tune(
     let cands = opts.candidates(bundle);
     let mut evaluated = Vec::with_capacity(cands.len());
     for (i, c) in cands.iter().enumerate() {
-        evaluated
-            .push(evaluate(bundle, c, &norm, opts).map_err(|e| format!("{}: {e}", c.label()))?);
+        evaluated.push(
+            evaluate(bundle, c, &norm, &conds, opts).map_err(|e| format!("{}: {e}", c.label()))?,
+        );
         progress(i + 1, cands.len());
     }
-    let limit = evaluated[0].envelope_nm * 1.005;
     let top = opts.noise_factors.len() - 1;
     let key = |e: &Evaluated| {
+        let s = &e.scores[top];
         (
             e.detects_up_to(&opts.noise_factors),
-            e.scores[top].min_correct(),
-            -e.scores[top].max_switches(),
+            e.detects_all_up_to(&opts.noise_factors),
+            s.min_correct_all(),
+            s.min_correct(),
+            -s.max_switches_all(),
         )
     };
+    // Best first (ties in grid order); the envelope constraint is checked down that order until a
+    // candidate passes (the bundle's own always does), so only the leaders pay for the noise-free
+    // runs over every gust length.
+    let mut order: Vec<usize> = (0..evaluated.len()).collect();
+    order.sort_by(|&i, &j| {
+        key(&evaluated[j])
+            .partial_cmp(&key(&evaluated[i]))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let env_of = |i: usize| {
+        envelopes(bundle, &cands[i], &norm, &conds, opts)
+            .map_err(|e| format!("{}: {e}", cands[i].label()))
+    };
+    evaluated[0].envelopes_nm = Some(env_of(0)?);
     let mut best = 0;
-    for (i, e) in evaluated.iter().enumerate() {
-        if e.envelope_nm <= limit
-            && key(e).partial_cmp(&key(&evaluated[best])) == Some(std::cmp::Ordering::Greater)
-        {
+    for &i in &order {
+        if evaluated[i].envelopes_nm.is_none() {
+            evaluated[i].envelopes_nm = Some(env_of(i)?);
+        }
+        if evaluated[i].envelope_within(&evaluated[0], opts.envelope_margin) == Some(true) {
             best = i;
+            break;
         }
     }
     Ok(TuneResult {
+        conditions: conds,
         noise_gains: gains,
         gaps,
         evaluated,
         best,
         exc_t_s: opts.exc_t_s,
+        envelope_margin: opts.envelope_margin,
     })
 }
 
 impl TuneResult {
-    /// `tuning.csv`: one row per candidate, noise factor and case.
+    /// `tuning.csv`: one row per candidate, noise factor and condition; `envelope_noise_free_nm`
+    /// is that condition's noise-free mmac envelope over the gust lengths (empty where it was not
+    /// computed, `admissible` = `unchecked`: ranked below the chosen candidate).
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "candidate,alpha,beta,lambda_per_s,omega0_rad_s,zeta,normalised,exc_u_ail_deg,noise_factor,case,frac_correct_mean,frac_correct_min,switches_mean,envelope_noise_free_nm,chosen\n",
+            "candidate,alpha,beta,lambda_per_s,omega0_rad_s,zeta,normalised,exc_u_ail_deg,exc_period_s,noise_factor,condition,kind,frac_correct_mean,frac_correct_min,switches_mean,envelope_noise_free_nm,admissible,chosen\n",
         );
+        let own = &self.evaluated[0];
         for (i, e) in self.evaluated.iter().enumerate() {
             let (ev, sw) = (&e.candidate.evaluator, &e.candidate.switching);
+            let admissible = match e.envelope_within(own, self.envelope_margin) {
+                Some(true) => "yes",
+                Some(false) => "no",
+                None => "unchecked",
+            };
             for sc in &e.scores {
-                for (case, mean, min, swn) in &sc.per_case {
+                for (k, c) in sc.per_condition.iter().enumerate() {
+                    let env = e
+                        .envelopes_nm
+                        .as_ref()
+                        .map_or(String::new(), |v| v[k].to_string());
                     let _ = writeln!(
                         s,
-                        "{i},{},{},{},{},{},{},{},{},{case},{mean},{min},{swn},{},{}",
+                        "{i},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{env},{admissible},{}",
                         ev.alpha,
                         ev.beta,
                         ev.lambda_per_s,
@@ -471,8 +744,13 @@ impl TuneResult {
                         sw.zeta,
                         e.candidate.normalised,
                         e.candidate.exc_u_ail_rad.to_degrees(),
+                        e.candidate.exc_period_s,
                         sc.noise_factor,
-                        e.envelope_nm,
+                        crate::report::csv_field(&c.label),
+                        c.kind.word(),
+                        c.mean,
+                        c.min,
+                        c.switches,
                         i == self.best
                     );
                 }
@@ -482,7 +760,8 @@ impl TuneResult {
     }
 
     /// A readable summary: noise gains, then the bundle's own setting and the chosen one per noise
-    /// factor (worst-case fraction correct, switches), and whether the typical level is reached.
+    /// factor (fraction correct and switches per condition), their envelopes, and whether the
+    /// typical level is reached.
     pub fn summary(&self, opts: &TuneOptions, labels: &[String]) -> String {
         let mut s = String::new();
         let _ = writeln!(
@@ -492,34 +771,74 @@ impl TuneResult {
         for ((l, g), gap) in labels.iter().zip(&self.noise_gains).zip(&self.gaps) {
             let _ = writeln!(s, "  {l}: noise {g:.4e}, gap {gap:.4e}");
         }
+        let hs = &opts.hgusts_m;
+        let _ = writeln!(
+            s,
+            "conditions: {} (true case: the design case nearest the tip mass at each step); envelopes: noise-free mmac, 1 m/s, H = {}..{} m ({} lengths), each within {} % of the bundle's own",
+            self.conditions
+                .iter()
+                .map(|c| c.label.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            crate::format::fmt_num(hs.iter().copied().fold(f64::INFINITY, f64::min)),
+            crate::format::fmt_num(hs.iter().copied().fold(0.0, f64::max)),
+            hs.len(),
+            crate::format::fmt_num(100.0 * opts.envelope_margin)
+        );
         for (name, i) in [("bundle's own", 0), ("chosen", self.best)] {
             let e = &self.evaluated[i];
             let _ = writeln!(
                 s,
-                "{name}: {} (noise-free mmac envelope {:.1} N m); detects every case up to {}x",
+                "{name}: {}; detects every design case up to {}x, every condition up to {}x",
                 e.candidate.label(),
-                e.envelope_nm,
-                e.detects_up_to(&opts.noise_factors)
+                e.detects_up_to(&opts.noise_factors),
+                e.detects_all_up_to(&opts.noise_factors)
             );
+            let envs: Vec<String> = self
+                .conditions
+                .iter()
+                .zip(e.envelopes_nm.iter().flatten())
+                .map(|(c, v)| format!("{} {v:.1}", c.label))
+                .collect();
+            let _ = writeln!(s, "  envelope [N m]: {}", envs.join(", "));
             for sc in &e.scores {
                 let cases: Vec<String> = sc
-                    .per_case
+                    .per_condition
                     .iter()
-                    .map(|(c, m, _, sw)| format!("{c} {:.1} % / {sw:.1} sw", 100.0 * m))
+                    .map(|c| format!("{} {:.1} % / {:.1} sw", c.label, 100.0 * c.mean, c.switches))
                     .collect();
                 let _ = writeln!(s, "  noise {}x: {}", sc.noise_factor, cases.join(", "));
             }
         }
         let top = *opts.noise_factors.last().unwrap_or(&0.0);
         let best = &self.evaluated[self.best];
+        let need = format!(
+            "{} % correct, {} switches on average required",
+            100.0 * DETECTED_FRACTION,
+            FEW_SWITCHES
+        );
         if best.detects_up_to(&opts.noise_factors) < top {
             let _ = writeln!(
                 s,
-                "no candidate detects every case at {top}x ({} % correct, {} switches on average required); best worst-case fraction there: {:.1} %",
-                100.0 * DETECTED_FRACTION,
-                FEW_SWITCHES,
+                "no candidate detects every design case at {top}x ({need}); best worst-case fraction there: {:.1} %",
                 100.0 * best.scores.last().map_or(f64::NAN, Score::min_correct)
             );
+        }
+        if best.detects_all_up_to(&opts.noise_factors) < top {
+            let worst = best.scores.last().and_then(|sc| {
+                sc.per_condition
+                    .iter()
+                    .min_by(|a, b| a.mean.total_cmp(&b.mean))
+            });
+            if let Some(w) = worst {
+                let _ = writeln!(
+                    s,
+                    "the chosen setting does not detect every condition at {top}x ({need}); worst there: {} at {:.1} % / {:.1} switches",
+                    w.label,
+                    100.0 * w.mean,
+                    w.switches
+                );
+            }
         }
         s
     }
@@ -543,20 +862,22 @@ impl TuneResult {
                 c.label()
             )),
         );
-        b.provenance.extra.insert(
-            EXCITATION_KEY.into(),
-            serde_json::json!({
-                // Rounded to 1e-9 deg: 3 deg, not the 3.0000000000000004 of deg -> rad -> deg.
-                "u_ail_step_deg": (c.exc_u_ail_rad.to_degrees() * 1e9).round() / 1e9,
-                "t_step_s": self.exc_t_s,
-            }),
-        );
+        let mut exc = serde_json::json!({
+            // Rounded to 1e-9 deg: 3 deg, not the 3.0000000000000004 of deg -> rad -> deg.
+            "u_ail_step_deg": (c.exc_u_ail_rad.to_degrees() * 1e9).round() / 1e9,
+            "t_step_s": self.exc_t_s,
+        });
+        if c.exc_period_s > 0.0 {
+            exc["square_period_s"] = serde_json::json!(c.exc_period_s);
+        }
+        b.provenance.extra.insert(EXCITATION_KEY.into(), exc);
         Ok(b)
     }
 }
 
 /// The provenance key of the detection excitation a bundle was tuned with (`sweep tune
-/// --write-bundle`): `{"u_ail_step_deg": 3.0, "t_step_s": 1.0}`.
+/// --write-bundle`): `{"u_ail_step_deg": 3.0, "t_step_s": 1.0}`, with `"square_period_s": T` for
+/// the persistent square wave.
 pub const EXCITATION_KEY: &str = "detection_excitation";
 
 /// The detection excitation recorded in a bundle's provenance ([`EXCITATION_KEY`]), if any; an
@@ -573,15 +894,56 @@ pub fn bundle_excitation(bundle: &Bundle) -> Result<Option<crate::scenario::Exci
                 format!("bundle provenance {EXCITATION_KEY}.{k}: expected a finite number >= 0, got {v}")
             })
     };
+    let square_period_s = if v.get("square_period_s").is_some() {
+        num("square_period_s")?
+    } else {
+        0.0
+    };
     Ok(Some(crate::scenario::Excitation {
         u_ail_step_rad: num("u_ail_step_deg")?.to_radians(),
         t_step_s: num("t_step_s")?,
+        square_period_s,
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The default conditions of the reference family: its three cases, the thirds between
+    /// neighbouring design masses, and the ramps 450 -> 150 g and back over 5..13 s.
+    #[test]
+    fn default_conditions_are_the_cases_the_thirds_and_two_ramps() {
+        let b = crate::synth::reference_bundle().unwrap();
+        let c = TuneOptions::defaults(1).conditions(&b);
+        let labels: Vec<&str> = c.iter().map(|c| c.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "450g",
+                "300g",
+                "150g",
+                "400g",
+                "350g",
+                "250g",
+                "200g",
+                "ramp:450g..150g@8s+5s",
+                "ramp:150g..450g@8s+5s"
+            ]
+        );
+        assert_eq!(c[3].kind, ConditionKind::Intermediate);
+        assert_eq!(c[7].mass.at(9.0), 0.3);
+        // The intermediate masses have one nearest case each (no tie).
+        let kg = b.case_masses_kg();
+        for m in [0.4, 0.35, 0.25, 0.2] {
+            let n = crate::trajectory::nearest_case(m, &kg);
+            let d: Vec<f64> = kg.iter().map(|k| (k - m).abs()).collect();
+            assert!(d
+                .iter()
+                .enumerate()
+                .all(|(i, x)| i == n || *x > d[n] + 1e-3));
+        }
+    }
 
     #[test]
     fn a_recorded_excitation_is_read_back_and_a_bad_one_refused() {

@@ -5,7 +5,8 @@
 //! - MMAC with output-error MDFs hands over to the true case before the gust;
 //! - a destabilising controller is flagged and the rest of the batch is untouched;
 //! - an off-grid mass lies between its grid neighbours;
-//! - the static wing-tip feedback reduces the peak WRBM on every design case.
+//! - the static wing-tip feedback reduces the peak WRBM on every design case;
+//! - the persistent square-wave excitation alternates its sign every half period.
 //!
 //! (tests/engine.rs holds the CPU-only known answers, tests/gpu.rs the GPU-vs-CPU agreement on
 //! synthetic families and the GPU's chunking and kernels.)
@@ -119,4 +120,61 @@ fn static_feedback_reduces_the_peak_on_every_backend() {
             assert!(cl < 0.9 * ol, "{name}: closed loop {cl} vs open loop {ol}");
         }
     });
+}
+
+/// The persistent excitation: a 1 deg square wave of period 0.4 s from 0.5 s (200 steps of 2 ms,
+/// 100 per half) on the open-loop u_ail command. The CPU history shows +1 deg on steps
+/// 250..349, -1 deg on 350..449, +1 deg again from 450, 0 before; every backend gives the peaks of
+/// the CPU f64 run within the GPU agreement tolerance (1e-3 of the value), and a step of the same
+/// height gives other peaks.
+#[test]
+fn the_square_wave_excitation_alternates_on_every_backend() {
+    let settings = |period: f64| gustsweep::engine::SimSettings {
+        exc_u_ail_rad: 1f64.to_radians(),
+        exc_t_s: 0.5,
+        exc_period_s: period,
+        ..no_excitation(2e-3, 2.0, 1.5)
+    };
+    let runs = [run(8.0, 0.3, RunMode::OpenLoop)];
+    let batch = build_batch(reference(), &runs, &settings(0.4)).unwrap();
+    assert_eq!(batch.runs[0].exc_half_period, 100);
+    let cpu = CpuBackend::default().simulate::<f64>(&batch, &[0]).unwrap();
+    let u = &cpu.histories[0].u_ail_rad;
+    let a = 1f64.to_radians();
+    for (k, want) in [
+        (0, 0.0),
+        (249, 0.0),
+        (250, a),
+        (349, a),
+        (350, -a),
+        (449, -a),
+        (450, a),
+        (999, -a),
+    ] {
+        assert!((u[k] - want).abs() < 1e-15, "step {k}: {} vs {want}", u[k]);
+    }
+    let want = cpu.outputs[0];
+    on_every_backend(&batch, |name, out| {
+        for (g, w) in [
+            (out[0].wrbm_peak_pos_nm, want.wrbm_peak_pos_nm),
+            (out[0].wrbm_peak_neg_nm, want.wrbm_peak_neg_nm),
+        ] {
+            assert!(
+                (g - w).abs() <= 1e-3 * w.abs().max(1.0),
+                "{name}: {g} vs {w}"
+            );
+        }
+    });
+    let step = build_batch(reference(), &runs, &settings(0.0)).unwrap();
+    assert_eq!(step.runs[0].exc_half_period, 0);
+    let s = CpuBackend::default()
+        .simulate::<f64>(&step, &[])
+        .unwrap()
+        .outputs[0];
+    assert!((s.wrbm_at_gust_nm - want.wrbm_at_gust_nm).abs() > 1e-3 * s.wrbm_at_gust_nm.abs());
+    // A period shorter than two steps is refused, naming it.
+    let e = build_batch(reference(), &runs, &settings(1e-3))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("excitation period"), "{e}");
 }

@@ -121,6 +121,9 @@ fn main_job_writes_the_four_result_files_with_the_documented_columns() {
         gustsweep::bundle::Bundle::sha256_hex(gustsweep::synth::REFERENCE_BUNDLE_JSON)
     );
     assert!(info["scenario_steps_per_s"].as_f64().unwrap() > 0.0);
+    // The detection excitation that ran: the paper's 1 deg step at 1 s for the reference bundle.
+    assert_eq!(info["excitation_u_ail_deg"], 1.0);
+    assert_eq!(info["excitation_t_s"], 1.0);
     let svg = std::fs::read_to_string(out.join("envelope.svg")).unwrap();
     assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"));
     // No temporary files left behind.
@@ -134,6 +137,36 @@ fn main_job_writes_the_four_result_files_with_the_documented_columns() {
 /// (DESIGN.md §5: peaks within 1e-3 relative of CPU f64; here also selected cases and statuses equal).
 /// Without an adapter the test prints why and passes, unless `GUSTSWEEP_REQUIRE_GPU` is set (CI sets it
 /// and installs the software Vulkan driver).
+/// A tuned bundle's recorded detection step (`bundles/noise-aware.json`: 3 deg at 1 s) is the
+/// excitation that runs, and run.json says so.
+#[test]
+fn run_json_records_the_excitation_of_a_tuned_bundle() {
+    let dir = tempfile::tempdir().unwrap();
+    let bundle = Path::new(env!("CARGO_MANIFEST_DIR")).join("bundles/noise-aware.json");
+    let o = sweep(
+        &[
+            "--model",
+            bundle.to_str().unwrap(),
+            "--hgust",
+            "8",
+            "--cases",
+            "300g",
+            "--quiet",
+            "--backend",
+            "cpu",
+            "--out",
+            "out",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/run.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["excitation_u_ail_deg"], 3.0);
+    assert_eq!(info["excitation_t_s"], 1.0);
+}
+
 #[test]
 fn gpu_backend_writes_the_cpu_results_within_tolerance() {
     let dir = tempfile::tempdir().unwrap();

@@ -276,6 +276,7 @@ fn settings(duration_s: f64) -> SimSettings {
         t_gust_s: 15.0f64.min(duration_s - 4.0),
         exc_u_ail_rad: 1f64.to_radians(),
         exc_t_s: 1.0,
+        exc_period_s: 0.0,
         defl_limit_rad: None,
         rate_limit_rad_s: None,
         noise: Default::default(),
@@ -565,6 +566,7 @@ fn tiled_kernel_agrees() {
     let mut sim = SimSettings {
         t_gust_s: 2.0,
         exc_t_s: 0.5,
+        exc_period_s: 0.0,
         ..settings(4.0)
     };
     sim.defl_limit_rad = Some(0.01);
@@ -611,6 +613,7 @@ fn reference_size_timing() {
     let sim = SimSettings {
         t_gust_s: seconds / 2.0,
         exc_t_s: seconds / 8.0,
+        exc_period_s: 0.0,
         ..settings(seconds)
     };
     let modes = [

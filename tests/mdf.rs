@@ -225,6 +225,7 @@ fn engine_residuals(bundle: &Bundle, structured: bool, f32_steps: bool) -> Vec<V
         t_gust_s: 1.5,
         exc_u_ail_rad: 1f64.to_radians(),
         exc_t_s: 0.5,
+        exc_period_s: 0.0,
         defl_limit_rad: None,
         rate_limit_rad_s: None,
         noise: Default::default(),

@@ -16,7 +16,9 @@ use common::bin::sweep;
 use common::backends::backends;
 use common::reference::{no_excitation, reference, run};
 use gustsweep::engine::batch::{Batch, RunMode, RunOutput};
-use gustsweep::engine::{build_batch, run_backend, CpuBackend, RunEnv, RunSpec, SimSettings};
+use gustsweep::engine::{
+    build_batch, run_backend, CpuBackend, MassSpec, RunEnv, RunSpec, SimSettings,
+};
 use std::sync::atomic::AtomicUsize;
 
 fn noisy(h: f64, kg: f64, m: RunMode, seed: u32, noise: f64, sigma: f64) -> RunSpec {
@@ -54,6 +56,8 @@ fn noisy_turbulent_closed_loops_agree_on_every_backend() {
             runs.push(noisy(8.0, 0.3, m, seed, 1.0, 1.0));
         }
     }
+    // A ramp through all three cases during the detection window (the true case follows the mass).
+    runs.push(ramp_run(3.2, 1.0, 3, 0.01));
     let batch = build_batch(b, &runs, &sim(5.0, 3.0)).unwrap();
     let want = cpu64(&batch);
     let scale = want
@@ -296,6 +300,20 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
     let o = sweep(&["tune", "--seeds", "0", "--out", "bad"], dir);
     assert_eq!(o.status.code(), Some(2));
     assert!(!dir.join("bad").exists());
+    for (args, frag) in [
+        (&["--mass", "2kg"][..], "--mass"),
+        (&["--mass", "ramp:450g..150g@0s"][..], "--mass"),
+        (&["--mass", "1"][..], "--mass"),
+    ] {
+        let o = sweep(&[&["tune", "--out", "bad"][..], args].concat(), dir);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains(frag) && e.trim().lines().count() == 1,
+            "{args:?}: {e}"
+        );
+        assert!(!dir.join("bad").exists());
+    }
     // A level file naming an output the plant lacks.
     std::fs::write(dir.join("n.toml"), "[std]\naz_tip = 0.1\n").unwrap();
     let o = sweep(
@@ -309,9 +327,24 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
     assert!(e.contains("az_tip"), "{e}");
 }
 
+/// A tip-mass ramp 450 g -> 150 g from `t0` over `dur` seconds, noisy mmac.
+fn ramp_run(t0: f64, dur: f64, seed: u32, noise: f64) -> RunSpec {
+    RunSpec {
+        mass: MassSpec {
+            from_kg: 0.45,
+            to_kg: 0.15,
+            t_start_s: t0,
+            duration_s: dur,
+        },
+        ..noisy(8.0, 0.45, RunMode::Mmac, seed, noise, 0.0)
+    }
+}
+
 /// The engine's detection counters (switches of the selection s*, steps on the true case) agree
 /// with a recount from the recorded evaluated residuals r_e (s* = argmin, scanning from the
-/// previous choice, strictly smaller wins), in the window from 3 s after the detection step.
+/// previous choice, strictly smaller wins), in the window from 3 s after the detection step. The
+/// true case of a step is the design case nearest the recorded tip mass, so during a ramp it
+/// follows the mass (here 450 -> 150 g over 4..7 s: three cases in the window).
 #[test]
 fn detection_counters_match_a_recount_from_the_histories() {
     let b = reference();
@@ -321,10 +354,12 @@ fn detection_counters_match_a_recount_from_the_histories() {
     let runs = [
         noisy(8.0, 0.3, RunMode::Mmac, 5, 0.01, 0.0),
         noisy(8.0, 0.15, RunMode::Mmac, 6, 0.01, 0.0),
+        ramp_run(4.0, 3.0, 7, 0.01),
     ];
+    let case_kg = b.case_masses_kg();
     let batch = build_batch(b, &runs, &s).unwrap();
     let res = CpuBackend::default()
-        .simulate::<f64>(&batch, &[0, 1])
+        .simulate::<f64>(&batch, &[0, 1, 2])
         .unwrap();
     let k0 = batch.header.k_detect as usize;
     assert_eq!(k0, 2000); // (1 s + 3 s) / 2 ms
@@ -341,12 +376,19 @@ fn detection_counters_match_a_recount_from_the_histories() {
             }
             if k >= k0 {
                 sw += u32::from(best != prev);
-                cor += u32::from(best == batch.runs[h.run].true_case as usize);
+                let truth = gustsweep::trajectory::nearest_case(h.tip_mass_kg[k], &case_kg);
+                cor += u32::from(best == truth);
             }
         }
         let o = &res.outputs[h.run];
         assert_eq!((o.n_switches, o.n_correct), (sw, cor), "run {i}");
     }
+    // The ramp's true case is not the one at the gust (150 g) all through the window.
+    let h = &res.histories[2];
+    let on_150 = (k0..h.t_s.len())
+        .filter(|&k| gustsweep::trajectory::nearest_case(h.tip_mass_kg[k], &case_kg) == 2)
+        .count();
+    assert!(on_150 < h.t_s.len() - k0 && on_150 > 0, "{on_150}");
 }
 
 /// Normalised MDFs have unit residual rms under the typical noise; the tuning finds a setting that
@@ -387,7 +429,28 @@ fn tuning_finds_a_detection_that_survives_a_tenth_of_the_typical_noise() {
     assert!(own.scores[0].min_correct() < 0.5, "{:?}", own.scores);
     assert!(best.scores[0].min_correct() >= 0.95, "{:?}", best.scores);
     assert!(best.candidate.normalised);
-    assert!(best.envelope_nm <= own.envelope_nm * 1.005);
+    // The envelope constraint holds on every condition (design, intermediate, ramps), and the
+    // intermediate masses and ramps are scored beside the design cases.
+    assert_eq!(best.envelope_within(own, 0.005), Some(true));
+    let kinds: Vec<_> = res.conditions.iter().map(|c| c.kind.word()).collect();
+    assert_eq!(
+        kinds,
+        [
+            "design",
+            "design",
+            "design",
+            "intermediate",
+            "intermediate",
+            "intermediate",
+            "intermediate",
+            "ramp",
+            "ramp"
+        ]
+    );
+    let env = own.envelopes_nm.as_ref().unwrap();
+    assert_eq!(env.len(), 9);
+    assert!(env.iter().all(|&e| e > 0.0 && e.is_finite()));
+    assert_eq!(best.scores[0].per_condition.len(), 9);
     let tuned = res.tuned_bundle(b).unwrap();
     tuned.validate().unwrap();
     assert_eq!(tuned.evaluator, best.candidate.evaluator);

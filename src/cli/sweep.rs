@@ -231,9 +231,8 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
         if let Some(e) = crate::tune::bundle_excitation(&bundle).map_err(CliError::bad)? {
             if !a.quiet {
                 eprintln!(
-                    "note: detection step {} deg at {} s, as the bundle was tuned (a scenario file's [excitation] overrides it)",
-                    crate::format::fmt_num(e.u_ail_step_rad.to_degrees()),
-                    crate::format::fmt_num(e.t_step_s)
+                    "note: detection excitation {} (u_ail, deg@s[/square-wave period]), as the bundle was tuned (a scenario file's [excitation] overrides it)",
+                    e.label()
                 );
             }
             over.excitation = Some(e);

@@ -33,9 +33,21 @@ pub struct TuneArgs {
     /// records first; the first goes with the bundle's own setting).
     #[arg(long)]
     step_deg: Option<String>,
+    /// Excitation forms to try with every step height, comma-separated periods [s]: 0 for the
+    /// step, T > 0 for the persistent square wave +-height of period T (default 0, or the form a
+    /// tuned bundle records first), e.g. `0,2,4`.
+    #[arg(long)]
+    square_period: Option<String>,
     /// Evaluator forgetting factors lambda to try [1/s], comma-separated (default 0.05,0.2,1).
     #[arg(long)]
     lambda: Option<String>,
+    /// Mass conditions scored beside the design cases, in the grammar of `sweep --mass`: constant
+    /// masses and ramps, e.g. `400g,200g,ramp:450g..150g@8s+5s` (default: the masses a third and
+    /// two thirds of the way between neighbouring design cases, and heaviest to lightest and back
+    /// over 5..13 s); `none` for the design cases alone. The true case of a step is the design case
+    /// nearest the tip mass then.
+    #[arg(long)]
+    mass: Option<String>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -86,9 +98,27 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
         );
         opts.exc_u_ail_rad = steps;
         opts.exc_t_s = e.t_step_s;
+        opts.exc_periods_s = vec![e.square_period_s];
+    }
+    if let Some(p) = &a.square_period {
+        opts.exc_periods_s = p
+            .split(',')
+            .map(|x| match x.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+                _ => Err(CliError::bad(format!(
+                    "--square-period '{p}': '{}' is not a period >= 0 s",
+                    x.trim()
+                ))),
+            })
+            .collect::<Result<_, _>>()?;
     }
     if let Some(s) = &a.lambda {
         opts.lambdas = list(s, "--lambda")?;
+    }
+    if let Some(m) = &a.mass {
+        let (kg, ramps) = mass_conditions(m)?;
+        opts.intermediate_kg = Some(kg);
+        opts.ramps = Some(ramps);
     }
     if a.quick {
         opts.alphas = vec![2.0];
@@ -100,9 +130,9 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
     check_writable(&a.out)?;
     let n = opts.candidates(&bundle).len();
     eprintln!(
-        "tuning the detection: {n} candidates x {} noise factors x {} cases x {} seeds (mmac, closed loop)",
+        "tuning the detection: {n} candidates x {} noise factors x {} mass conditions x {} seeds (mmac, closed loop)",
         opts.noise_factors.len(),
-        bundle.cases.len(),
+        opts.conditions(&bundle).len(),
         opts.seeds
     );
     let progress = |done: usize, total: usize| eprint!("\r{done}/{total} candidates ");
@@ -124,4 +154,36 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
     }
     print!("{summary}");
     Ok(())
+}
+
+/// `--mass`: the constant masses [kg] and the ramps of the list (`none`: neither).
+fn mass_conditions(s: &str) -> Result<(Vec<f64>, Vec<crate::engine::MassSpec>), CliError> {
+    use crate::scenario::MassTrajectory;
+    if s.trim() == "none" {
+        return Ok((Vec::new(), Vec::new()));
+    }
+    let (mut kg, mut ramps) = (Vec::new(), Vec::new());
+    for m in scenario::parse_mass(s).map_err(|e| CliError::bad(e.to_string()))? {
+        match m {
+            MassTrajectory::Constant { tip_mass_kg } => kg.push(tip_mass_kg),
+            MassTrajectory::Ramp {
+                from_kg,
+                to_kg,
+                t_start_s,
+                duration_s,
+            } => ramps.push(crate::engine::MassSpec {
+                from_kg,
+                to_kg,
+                t_start_s,
+                duration_s,
+            }),
+            MassTrajectory::Case(i) => {
+                return Err(CliError::bad(format!(
+                    "--mass: design case {} is scored anyway; list masses and ramps",
+                    i + 1
+                )))
+            }
+        }
+    }
+    Ok((kg, ramps))
 }

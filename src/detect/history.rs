@@ -195,6 +195,7 @@ pub fn fig10_histories(
         t_gust_s: 0.0,
         exc_u_ail_rad: opts.exc_u_ail_rad,
         exc_t_s: opts.exc_t_s,
+        exc_period_s: 0.0,
         defl_limit_rad: None,
         rate_limit_rad_s: None,
         noise: Default::default(),

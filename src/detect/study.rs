@@ -257,6 +257,7 @@ fn simulate_conditions(
             t_gust_s: opts.t_gust_s,
             exc_u_ail_rad: d.exc_u_ail_rad,
             exc_t_s: d.exc_t_s,
+            exc_period_s: 0.0,
             defl_limit_rad: None,
             rate_limit_rad_s: None,
             noise: Default::default(),

@@ -227,8 +227,9 @@ pub struct BatchHeader {
     /// First step of the detection window (3 s after the detection step, or 3 s): the steps from
     /// it on count in [`RunOutput::n_correct`] and [`RunOutput::n_switches`].
     pub k_detect: u32,
-    /// Explicit padding to a multiple of 8 bytes.
-    pub _pad: u32,
+    /// Offset in `data` of the design cases' tip masses (`n_cases` values, kg): during a ramp the
+    /// detection counts a step as correct when `s*` is the case nearest the tip mass at that step.
+    pub case_mass: u32,
 }
 
 /// One run: a scenario (gust, mass trajectory) under one controller mode.
@@ -277,6 +278,54 @@ pub struct RunParams {
     pub seed: u32,
     /// Turbulence filter (index below `n_turb`), or [`NO_SLOT`] without turbulence.
     pub turb_slot: u32,
+    /// 0: the detection excitation is a step of `exc_u_ail_rad` from `exc_t_s` on. n > 0: a
+    /// persistent excitation, the symmetric square wave +-`exc_u_ail_rad` that starts at the first
+    /// step at or after `exc_t_s` ([`first_step_at_or_after`]) and changes sign every n steps.
+    pub exc_half_period: u32,
+    /// Explicit padding to a multiple of 8 bytes.
+    pub _pad: u32,
+}
+
+impl RunParams {
+    /// The detection excitation on u_ail at step k [rad], given `k_exc`, the run's first excited
+    /// step ([`first_step_at_or_after`] of `exc_t_s`): a step, or the square wave (+ first).
+    pub fn excitation_at(&self, k: u32, k_exc: u32) -> f64 {
+        if k < k_exc {
+            0.0
+        } else if self.exc_half_period == 0
+            || ((k - k_exc) / self.exc_half_period).is_multiple_of(2)
+        {
+            self.exc_u_ail_rad
+        } else {
+            -self.exc_u_ail_rad
+        }
+    }
+}
+
+/// First step k with `k dt >= t_s`, evaluated in f64 (`u32::MAX` if none in the run): where the
+/// detection excitation starts, on both backends.
+pub fn first_step_at_or_after(t_s: f64, dt_s: f64, n_steps: u32) -> u32 {
+    if t_s.is_nan() {
+        return u32::MAX;
+    }
+    if t_s <= 0.0 {
+        return 0;
+    }
+    let at = |k: u32| f64::from(k) * dt_s >= t_s;
+    // ceil(t / dt) is within one step of the answer; clamp first so the cast is in range.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let mut k = (t_s / dt_s).ceil().min(f64::from(n_steps)) as u32;
+    while k > 0 && at(k - 1) {
+        k -= 1;
+    }
+    while k < n_steps && !at(k) {
+        k += 1;
+    }
+    if k >= n_steps {
+        u32::MAX
+    } else {
+        k
+    }
 }
 
 /// Per-run result.
@@ -299,7 +348,9 @@ pub struct RunOutput {
     pub status: u32,
     /// Changes of the selection `s*` (argmin of the evaluated residuals) in the detection window.
     pub n_switches: u32,
-    /// Steps of the detection window in which `s*` is the true case (the one `matched` uses).
+    /// Steps of the detection window in which `s*` is the true case: the design case nearest the
+    /// tip mass at that step (for a constant mass the one `matched` uses, `RunParams::true_case`;
+    /// during a ramp it follows the mass, `trajectory::nearest_case`).
     pub n_correct: u32,
 }
 
@@ -345,7 +396,7 @@ impl Batch {
 
 const _: () = assert!(std::mem::size_of::<SysDesc>() == 32);
 const _: () = assert!(std::mem::size_of::<RoutedSys>() == 40);
-const _: () = assert!(std::mem::size_of::<RunParams>() == 13 * 8 + 8 * 4);
+const _: () = assert!(std::mem::size_of::<RunParams>() == 13 * 8 + 10 * 4);
 const _: () = assert!(std::mem::size_of::<RunOutput>() == 4 * 8 + 4 * 4);
 const _: () = assert!(std::mem::size_of::<BatchHeader>() == 19 * 8 + 18 * 4);
 

@@ -72,6 +72,10 @@ pub struct SimSettings {
     pub exc_u_ail_rad: f64,
     /// Detection excitation time [s] (paper: 1 s).
     pub exc_t_s: f64,
+    /// 0: the excitation is a step (the paper's). T > 0 [s]: a persistent excitation, the
+    /// symmetric square wave +-`exc_u_ail_rad` of period T from `exc_t_s` on (the command stays
+    /// within +-`exc_u_ail_rad` of the controller's), rounded to a whole number of steps per half.
+    pub exc_period_s: f64,
     /// Command deflection limit [rad], if any.
     pub defl_limit_rad: Option<f64>,
     /// Command rate limit [rad/s], if any.
@@ -442,6 +446,7 @@ fn run_params(
     let (ctrl_disc, ctrls) = (&cs.ctrl_disc, &cs.ctrls);
     let case_kg: Vec<f64> = bundle.cases.iter().map(|c| c.tip_mass_kg).collect();
     let mut cl_cache: Vec<((u32, usize), bool)> = Vec::new();
+    let exc_half_period = excitation_half_period(sim)?;
     let mut params = Vec::with_capacity(runs.len());
     for (ri, r) in runs.iter().enumerate() {
         let needs_ctrl = r.mode != RunMode::OpenLoop;
@@ -524,6 +529,8 @@ fn run_params(
             unstable,
             seed: r.env.seed,
             turb_slot: NO_SLOT,
+            exc_half_period,
+            _pad: 0,
         });
     }
     Ok(params)
@@ -629,6 +636,9 @@ pub fn build_batch(
     };
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let k_detect = ((t_detect / dt).round().max(0.0) as u32).min(n_steps);
+    // The design cases' tip masses, for the detection's true case during a ramp.
+    let case_mass = u32_of(b.data.len(), "batch data size")?;
+    b.data.extend(bundle.cases.iter().map(|c| c.tip_mass_kg));
     let slot_mass = slots.mass;
     let header = BatchHeader {
         dt_s: dt,
@@ -661,7 +671,7 @@ pub fn build_batch(
         turb,
         n_turb,
         k_detect,
-        _pad: 0,
+        case_mass,
     };
     Ok(Batch {
         header,
@@ -730,6 +740,24 @@ fn noise_levels(
     let off = u32_of(b.data.len(), "batch data size")?;
     b.data.extend_from_slice(&std);
     Ok(off)
+}
+
+/// The square wave's half period in steps (0 for a step excitation); a period that is negative,
+/// not finite, or shorter than two steps is an error naming it.
+fn excitation_half_period(sim: &SimSettings) -> Result<u32, EngineError> {
+    let p = sim.exc_period_s;
+    if p == 0.0 {
+        return Ok(0);
+    }
+    let half = (p / (2.0 * sim.dt_s)).round();
+    if !(p.is_finite() && p > 0.0 && half >= 1.0 && half <= f64::from(u32::MAX)) {
+        return Err(EngineError::Run(format!(
+            "excitation period must be 0 (a step) or at least two steps ({} s), got {p} s",
+            2.0 * sim.dt_s
+        )));
+    }
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    Ok(half as u32)
 }
 
 /// One discrete von Kármán filter per distinct scale length of the runs' turbulence, in `data`;

@@ -344,6 +344,14 @@ pub struct RunInfo {
     pub precision: String,
     /// Integration step [s].
     pub dt_s: f64,
+    /// The detection excitation that ran: the u_ail step height [deg] (0: none) and its time
+    /// [s] (from the scenario file's `[excitation]`, a tuned bundle's `detection_excitation` or the
+    /// paper's 1 deg at 1 s). 0 in run.json files written before it was recorded.
+    pub excitation_u_ail_deg: f64,
+    /// See [`RunInfo::excitation_u_ail_deg`].
+    pub excitation_t_s: f64,
+    /// 0: the excitation was a step; T > 0: the square wave +-`excitation_u_ail_deg` of period T [s].
+    pub excitation_period_s: f64,
     /// Time steps per run.
     pub steps: u64,
     /// Scenarios in this run (this shard).

@@ -238,13 +238,17 @@ impl AmplitudeSpec {
 }
 
 /// Detection excitation: a step of `u_ail_step_rad` [rad] on the aileron command at `t_step_s` [s]
-/// (the paper: 1 deg at 1 s, so the MDFs see the plant before the gust).
+/// (the paper: 1 deg at 1 s, so the MDFs see the plant before the gust), or, with a square-wave
+/// period, the persistent excitation +-`u_ail_step_rad` (+ first, sign change every half period)
+/// from `t_step_s` on, which keeps the plant excited for detecting later mass changes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Excitation {
-    /// Step height on `u_ail` [rad]; 0 for no excitation.
+    /// Step height (or square-wave amplitude) on `u_ail` [rad]; 0 for no excitation.
     pub u_ail_step_rad: f64,
-    /// Step time [s].
+    /// Step time (square-wave start) [s].
     pub t_step_s: f64,
+    /// 0: a step. T > 0: the square wave of period T [s].
+    pub square_period_s: f64,
 }
 
 impl Default for Excitation {
@@ -253,6 +257,7 @@ impl Default for Excitation {
         Excitation {
             u_ail_step_rad: 1f64.to_radians(),
             t_step_s: 1.0,
+            square_period_s: 0.0,
         }
     }
 }
@@ -263,6 +268,7 @@ impl Excitation {
         Excitation {
             u_ail_step_rad: 0.0,
             t_step_s: 0.0,
+            square_period_s: 0.0,
         }
     }
 
@@ -271,7 +277,8 @@ impl Excitation {
         self.u_ail_step_rad == 0.0
     }
 
-    /// Excitation added to `u_ail` at time `t_s` [s] [rad].
+    /// Excitation added to `u_ail` at time `t_s` [s] [rad] (of a step; the engine steps the square
+    /// wave on whole steps, `engine::batch::RunParams::excitation_at`).
     pub fn u_ail_at(&self, t_s: f64) -> f64 {
         if !self.is_none() && t_s >= self.t_step_s {
             self.u_ail_step_rad
@@ -280,7 +287,8 @@ impl Excitation {
         }
     }
 
-    /// Parses `none`, `<x>deg@<t>s` or `<x>rad@<t>s` (e.g. `1deg@1s`, the default).
+    /// Parses `none`, `<x>deg@<t>s` or `<x>rad@<t>s` (a step, e.g. `1deg@1s`, the default), or
+    /// `<x>deg@<t>s/<T>s` (the square wave +-x of period T from t on, e.g. `1deg@1s/4s`).
     pub fn parse(s: &str) -> Result<Excitation, ScenarioError> {
         let what = "--excitation";
         let t = s.trim();
@@ -288,13 +296,22 @@ impl Excitation {
             return Ok(Excitation::none());
         }
         let (a, at) = t.split_once('@').ok_or_else(|| {
-            parse_err(what, s, "write none, or <step>deg@<time>s such as 1deg@1s")
+            parse_err(
+                what,
+                s,
+                "write none, <step>deg@<time>s such as 1deg@1s, or <amplitude>deg@<time>s/<period>s",
+            )
         })?;
+        let (at, period) = match at.split_once('/') {
+            Some((at, p)) => (at, parse_seconds(p).map_err(|r| parse_err(what, s, r))?),
+            None => (at, 0.0),
+        };
         let u = parse_angle_value(a).map_err(|r| parse_err(what, s, r))?;
         let ts = parse_seconds(at).map_err(|r| parse_err(what, s, r))?;
         let e = Excitation {
             u_ail_step_rad: u,
             t_step_s: ts,
+            square_period_s: period,
         };
         e.check("excitation")
             .map_err(|e| parse_err(what, s, e.to_string()))?;
@@ -306,11 +323,15 @@ impl Excitation {
         if self.is_none() {
             "none".to_string()
         } else {
-            format!(
+            let mut l = format!(
                 "{}deg@{}s",
                 fmt_num(self.u_ail_step_rad.to_degrees()),
                 fmt_num(self.t_step_s)
-            )
+            );
+            if self.square_period_s > 0.0 {
+                l.push_str(&format!("/{}s", fmt_num(self.square_period_s)));
+            }
+            l
         }
     }
 
@@ -328,6 +349,15 @@ impl Excitation {
             return Err(field_err(
                 &format!("{field}.t_step_s"),
                 format!("must be >= 0 s, got {}", self.t_step_s),
+            ));
+        }
+        if !(self.square_period_s.is_finite() && self.square_period_s >= 0.0) {
+            return Err(field_err(
+                &format!("{field}.square_period_s"),
+                format!(
+                    "must be 0 (a step) or a period > 0 s, got {}",
+                    self.square_period_s
+                ),
             ));
         }
         Ok(())

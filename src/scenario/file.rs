@@ -87,6 +87,9 @@ pub struct ExcitationFile {
     pub u_ail_step_deg: Option<f64>,
     /// Step time [s].
     pub t_step_s: Option<f64>,
+    /// Square-wave period [s]: the excitation becomes the persistent square wave
+    /// +-`u_ail_step_deg` (absent or 0: a step).
+    pub square_period_s: Option<f64>,
 }
 
 /// The `[limits]` table of a scenario file.
@@ -225,6 +228,7 @@ impl SweepFile {
             let ex = Excitation {
                 u_ail_step_rad: e.u_ail_step_deg.map_or(d.u_ail_step_rad, f64::to_radians),
                 t_step_s: e.t_step_s.unwrap_or(d.t_step_s),
+                square_period_s: e.square_period_s.unwrap_or(0.0),
             };
             ex.check("excitation").map_err(in_file)?;
             o.excitation = Some(ex);
@@ -318,7 +322,8 @@ mod tests {
             s.excitation,
             Excitation {
                 u_ail_step_rad: 2f64.to_radians(),
-                t_step_s: 1.0
+                t_step_s: 1.0,
+                square_period_s: 0.0
             }
         );
         assert_eq!(s.limits.deflection_rad, Some(20f64.to_radians()));

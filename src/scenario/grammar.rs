@@ -640,12 +640,19 @@ pub(crate) mod tests {
             Excitation::parse("0.01rad@2s").unwrap(),
             Excitation {
                 u_ail_step_rad: 0.01,
-                t_step_s: 2.0
+                t_step_s: 2.0,
+                square_period_s: 0.0
             }
         );
         assert_eq!(Excitation::default().label(), "1deg@1s");
         assert!(Excitation::parse("1@1s").is_err());
         assert!(Excitation::parse("1deg@-1s").is_err());
+        // The persistent square wave: amplitude, start, period; it labels back the same way.
+        let sq = Excitation::parse("2deg@1s/4s").unwrap();
+        assert_eq!(sq.square_period_s, 4.0);
+        assert_eq!(sq.label(), "2deg@1s/4s");
+        assert!(Excitation::parse("2deg@1s/-4s").is_err());
+        assert!(Excitation::parse("2deg@1s/fast").is_err());
         let e = Excitation::default();
         assert_eq!(e.u_ail_at(0.999), 0.0);
         assert_eq!(e.u_ail_at(1.0), e.u_ail_step_rad);

@@ -20,6 +20,7 @@ pub fn no_excitation(dt: f64, duration: f64, t_gust: f64) -> SimSettings {
         t_gust_s: t_gust,
         exc_u_ail_rad: 0.0,
         exc_t_s: 0.0,
+        exc_period_s: 0.0,
         defl_limit_rad: None,
         rate_limit_rad_s: None,
         noise: Default::default(),
@@ -51,6 +52,7 @@ pub fn output_error_mmac_batch(duration: f64, t_gust: f64) -> Batch {
     let settings = SimSettings {
         exc_u_ail_rad: 1f64.to_radians(),
         exc_t_s: 1.0,
+        exc_period_s: 0.0,
         ..no_excitation(2e-3, duration, t_gust)
     };
     let runs: Vec<RunSpec> = b

@@ -5,7 +5,9 @@
 //! `grid_weight` live in `crate::trajectory`), so the two read side by side.
 
 use super::{tip_mass_at, Prepared, Real, Routed, RunHistory, Structured, Sys};
-use crate::engine::batch::{mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT};
+use crate::engine::batch::{
+    first_step_at_or_after, mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT,
+};
 use crate::engine::evaluator::{Detector, Evaluator, Switching};
 use crate::engine::noise::{gauss, STREAM_SENSOR, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
 use crate::gust::one_minus_cos;
@@ -328,7 +330,7 @@ impl<'a, T: Real> Block<'a, T> {
         self.controller_outputs(k);
         self.commands_and_peaks(k, t);
         if self.use_mdf {
-            self.evaluate_and_switch(k);
+            self.evaluate_and_switch(k, m_now);
         }
         self.record_histories(t, m_now);
         self.advance(k);
@@ -461,8 +463,16 @@ impl<'a, T: Real> Block<'a, T> {
                     _ => {}
                 }
             }
-            if t >= r.exc_t_s {
-                u[0] += r.exc_u_ail_rad;
+            if r.exc_half_period == 0 {
+                if t >= r.exc_t_s {
+                    u[0] += r.exc_u_ail_rad;
+                }
+            } else {
+                // The square wave's phase counts steps from its first (the shader's k_exc).
+                let k_exc = first_step_at_or_after(r.exc_t_s, dt, h.n_steps);
+                #[allow(clippy::cast_possible_truncation)]
+                let e = r.excitation_at(k as u32, k_exc);
+                u[0] += e;
             }
             for j in 0..2 {
                 if r.rate_limit_rad_s >= 0.0 {
@@ -521,8 +531,8 @@ impl<'a, T: Real> Block<'a, T> {
         }
     }
 
-    /// 5. MDFs, evaluators, switching.
-    fn evaluate_and_switch(&mut self, k: usize) {
+    /// 5. MDFs, evaluators, switching; `m_now` [kg] is the block's tip mass at this step.
+    fn evaluate_and_switch(&mut self, k: usize, m_now: f64) {
         let ny = self.batch.header.n_y as usize;
         let nb = self.runs.len();
         for c in 0..nb {
@@ -543,14 +553,22 @@ impl<'a, T: Real> Block<'a, T> {
                 qs.advance(q, self.prep.flush);
             }
         }
-        let k_detect = self.batch.header.k_detect as usize;
+        let h = &self.batch.header;
+        let k_detect = h.k_detect as usize;
+        // The true case of this step: during a ramp the design case nearest the current tip mass
+        // (one for the block, whose runs share the trajectory); for a constant mass the run's own.
+        let ramp_case = (self.first.slot == NO_SLOT).then(|| {
+            let case_kg = self.batch.mat(h.case_mass, 1, h.n_cases);
+            crate::trajectory::nearest_case(m_now, case_kg)
+        });
         for c in 0..nb {
             let prev = self.det[c].best;
             self.det[c].step(&self.evaluator, &self.switching, &self.r_now[c]);
             if k >= k_detect {
                 let best = self.det[c].best;
                 self.out[c].n_switches += u32::from(best != prev);
-                let true_case = self.batch.runs[self.runs[c]].true_case as usize;
+                let true_case =
+                    ramp_case.unwrap_or(self.batch.runs[self.runs[c]].true_case as usize);
                 self.out[c].n_correct += u32::from(best == true_case);
             }
         }

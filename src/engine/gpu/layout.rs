@@ -69,7 +69,7 @@ pub(super) struct BatchHeaderGpu {
     turb: u32,
     n_turb: u32,
     k_detect: u32,
-    _pad: u32,
+    case_mass: u32,
 }
 
 /// [`RunParams`] in f32 (same fields, same order).
@@ -97,6 +97,8 @@ pub(super) struct RunParamsGpu {
     unstable: u32,
     seed: u32,
     turb_slot: u32,
+    exc_half_period: u32,
+    _pad: u32,
 }
 
 /// [`RunOutput`] in f32 (same fields, same order).
@@ -180,7 +182,7 @@ pub(super) struct Dispatch {
 const _: () = assert!(std::mem::size_of::<SysDesc>() == 32);
 const _: () = assert!(std::mem::size_of::<crate::engine::batch::RoutedSys>() == 40);
 const _: () = assert!(std::mem::size_of::<BatchHeaderGpu>() == 19 * 4 + 18 * 4);
-const _: () = assert!(std::mem::size_of::<RunParamsGpu>() == 13 * 4 + 8 * 4);
+const _: () = assert!(std::mem::size_of::<RunParamsGpu>() == 13 * 4 + 10 * 4);
 const _: () = assert!(std::mem::size_of::<RunOutputGpu>() == 4 * 4 + 4 * 4);
 const _: () = assert!(std::mem::size_of::<ColAux>() == 16);
 const _: () = assert!(std::mem::size_of::<StateLayout>() == 35 * 4);
@@ -227,7 +229,7 @@ impl BatchHeaderGpu {
             turb: h.turb,
             n_turb: h.n_turb,
             k_detect: h.k_detect,
-            _pad: 0,
+            case_mass: h.case_mass,
         }
     }
 }
@@ -256,6 +258,8 @@ impl RunParamsGpu {
             unstable: r.unstable,
             seed: r.seed,
             turb_slot: r.turb_slot,
+            exc_half_period: r.exc_half_period,
+            _pad: 0,
         }
     }
 }
@@ -373,7 +377,7 @@ mod tests {
                     turb,
                     n_turb,
                     k_detect,
-                    _pad
+                    case_mass
                 ]
             )
         };
@@ -421,7 +425,9 @@ mod tests {
                         k_gust,
                         unstable,
                         seed,
-                        turb_slot
+                        turb_slot,
+                        exc_half_period,
+                        _pad
                     ]
                 ),
             ),

@@ -5,7 +5,7 @@
 
 use super::layout::{f32_of, ColAux, Dispatch, RunOutputGpu, RunParamsGpu, StateLayout};
 use super::layout::{CHUNK_K, CHUNK_K4, CHUNK_ROWS, COL_WG, TILE};
-use crate::engine::batch::{mass_key, mode, Batch, RunParams, NO_SLOT};
+use crate::engine::batch::{first_step_at_or_after, mass_key, mode, Batch, RunParams, NO_SLOT};
 use crate::engine::EngineError;
 
 /// Mesa (llvmpipe/lavapipe) ends every invocation after 65,535 loop iterations in total. Each
@@ -74,32 +74,6 @@ pub(super) fn columns(runs: &[RunParams], kernel: GpuKernel) -> Vec<Option<usize
         cols.push(None);
     }
     cols
-}
-
-/// First step k with `k dt >= t_s`, evaluated in f64 exactly as cpu.rs does (`u32::MAX` if none in
-/// the run).
-fn first_step_at_or_after(t_s: f64, dt_s: f64, n_steps: u32) -> u32 {
-    if t_s.is_nan() {
-        return u32::MAX;
-    }
-    if t_s <= 0.0 {
-        return 0;
-    }
-    let at = |k: u32| f64::from(k) * dt_s >= t_s;
-    // ceil(t / dt) is within one step of the answer; clamp first so the cast is in range.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-    let mut k = (t_s / dt_s).ceil().min(f64::from(n_steps)) as u32;
-    while k > 0 && at(k - 1) {
-        k -= 1;
-    }
-    while k < n_steps && !at(k) {
-        k += 1;
-    }
-    if k >= n_steps {
-        u32::MAX
-    } else {
-        k
-    }
 }
 
 /// State layout rows and per-system offsets (controllers: z and output offsets; then MDF q offsets).
@@ -304,6 +278,9 @@ pub(super) fn check_batch(batch: &Batch) -> Result<(), EngineError> {
     let in_data = |off: u32, len: u32| (off as usize) + (len as usize) <= batch.data.len();
     if h.noise_std != NO_SLOT && !in_data(h.noise_std, h.n_y) {
         return bad("sensor-noise levels outside the data".into());
+    }
+    if !in_data(h.case_mass, h.n_cases) {
+        return bad("design-case tip masses outside the data".into());
     }
     #[allow(clippy::cast_possible_truncation)]
     let turb_len = crate::turbulence::DiscreteTurbulence::LEN as u32;
