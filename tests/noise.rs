@@ -304,6 +304,7 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
         (&["--mass", "2kg"][..], "--mass"),
         (&["--mass", "ramp:450g..150g@0s"][..], "--mass"),
         (&["--mass", "1"][..], "--mass"),
+        (&["--square-period", "0,fast"][..], "--square-period"),
     ] {
         let o = sweep(&[&["tune", "--out", "bad"][..], args].concat(), dir);
         let e = String::from_utf8_lossy(&o.stderr);

@@ -351,6 +351,18 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("line 2") && e.contains("step"), "{e}");
+        // A negative square-wave period names its field.
+        let e = SweepFile::from_toml_str("[excitation]\nsquare_period_s = -4\n", p)
+            .unwrap()
+            .resolve(&labels())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("square_period_s"), "{e}");
+        let ok = SweepFile::from_toml_str("[excitation]\nsquare_period_s = 4\n", p)
+            .unwrap()
+            .resolve(&labels())
+            .unwrap();
+        assert_eq!(ok.excitation.map(|x| x.square_period_s), Some(4.0));
         let e = SweepFile::from_toml_str("hgust_m = \"20..4\"\n", p)
             .unwrap()
             .resolve(&labels())
