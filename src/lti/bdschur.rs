@@ -6,7 +6,7 @@
 //!
 //! 1. Diagonal balancing `A_b = D^-1 A D` with powers of 2 (Parlett & Reinsch 1969, LAPACK
 //!    `dgebal` scaling step without permutations).
-//! 2. Real Schur form `A_b = Q S Q^T` ([`super::schur::real_schur`]).
+//! 2. Real Schur form `A_b = Q S Q^T` ([`super::schur::RealSchur`]).
 //! 3. Growing the leading block: with the current leading block `S11` (rows `k..k+p`) and the rest
 //!    `S22`, solve `S11 X - X S22 = -S12`. If `||X||_F <= cond_max`, the similarity
 //!    `[I X; 0 I]` zeroes `S12` and `S11` is accepted as a block; otherwise the eigenvalue of
@@ -22,7 +22,7 @@
 //! cluster of close or repeated eigenvalues simply stays in one block.
 
 use super::schur::{
-    block_size_at, eigenvalues_of_schur, move_block_up, small_sylvester, try_real_schur,
+    block_size_at, eigenvalues_of_schur, move_block_up, small_sylvester, RealSchur,
 };
 use super::{LtiError, Mat, StateSpace, TimeDomain};
 
@@ -88,7 +88,7 @@ pub fn block_diagonal_matrix(a: &Mat, cond_max: f64) -> Result<BlockDiagonalMatr
     let d = balance_scaling(a);
     let ab = Mat::from_fn(n, n, |i, j| a[(i, j)] * d[j] / d[i]);
     // 2. Schur form. `x` accumulates T, `y` accumulates (T^-1)^T: both transform as x <- x Z.
-    let (q, mut s) = try_real_schur(&ab)?;
+    let RealSchur { u: q, t: mut s } = RealSchur::new(&ab, "real Schur form of the balanced A")?;
     let mut x = Mat::from_fn(n, n, |i, j| d[i] * q[(i, j)]);
     let mut y = Mat::from_fn(n, n, |i, j| q[(i, j)] / d[i]);
     // 3. Growing and decoupling the leading block.

@@ -9,12 +9,12 @@
 //! O(n^2 m), plus the product `C Q X`, O(p n m) — instead of a dense O(n^3) LU per point.
 //! Continuous systems are evaluated at `s = j omega`, discrete ones at `z = e^{j omega dt}`.
 //!
-//! Poles are the eigenvalues of `A` by the real Schur form of the balanced matrix (nalgebra's
-//! implicit double-shift QR iteration), sorted by modulus.
+//! Poles are the eigenvalues of `A` by the real Schur form of the balanced matrix
+//! ([`super::schur::eigenvalues`], the crate's `dlahqr` port), sorted by modulus.
 
-use super::linalg::balance;
-// Moved to `linalg` (shared with `discretize`); this path is kept.
-pub use super::linalg::eigenvalues;
+// Defined in `schur` (the one real Schur path); this path is kept.
+use super::schur::balance;
+pub use super::schur::eigenvalues;
 use super::{LtiError, Mat, StateSpace, TimeDomain};
 use nalgebra::{Complex, DMatrix};
 use rayon::prelude::*;
@@ -56,8 +56,9 @@ fn cdot(ar: &[f64], ai: &[f64], br: &[f64], bi: &[f64]) -> (f64, f64) {
     (r, i)
 }
 
-/// `(H, Q^T B, C Q, D)` of the balanced system, ready for one Hessenberg solve per point.
-struct HessForm {
+/// `(H, Q^T B, C Q, D)` of the balanced system, ready for one Hessenberg solve per point (also
+/// the evaluator of discrete H-infinity norms, `norms`).
+pub(crate) struct HessForm {
     n: usize,
     m: usize,
     p: usize,
@@ -72,7 +73,7 @@ struct HessForm {
 }
 
 impl HessForm {
-    fn new(a: &Mat, b: &Mat, c: &Mat, d: &Mat) -> Self {
+    pub(crate) fn new(a: &Mat, b: &Mat, c: &Mat, d: &Mat) -> Self {
         let (n, m, p) = (a.nrows(), b.ncols(), c.nrows());
         let (hq, bt, ct) = if n == 0 {
             (Mat::zeros(0, 0), b.clone(), c.clone())
@@ -105,7 +106,7 @@ impl HessForm {
     ///
     /// Real and imaginary parts are stored apart (row-major `W = z I - H`, column-major right-hand
     /// sides) so that the row updates and the dot products of the back substitution vectorise.
-    fn eval(&self, z: C64) -> DMatrix<C64> {
+    pub(crate) fn eval(&self, z: C64) -> DMatrix<C64> {
         let (n, m, p) = (self.n, self.m, self.p);
         // W = z I - H; only the upper Hessenberg part is ever read.
         let mut wr: Vec<f64> = self.h.iter().map(|&v| -v).collect();

@@ -1,113 +1,13 @@
-//! Small linear-algebra helpers shared across the crate: Parlett–Reinsch balancing, the
-//! eigenvalues of a real matrix, a one-sided Jacobi SVD, the spectral radius of a matrix and the
-//! factor `L` of a symmetric positive semidefinite `W = L L^T` (one copy each for `lti`, the engine
-//! and the syntheses). They sit below every other `lti` module so that those never need each other
-//! for them (`discretize` and `freq` share the first two, `bdschur`, `reduce` and `weighted` the SVD).
+//! Small linear-algebra helpers shared across the crate: a one-sided Jacobi SVD, the spectral
+//! radius of a matrix and the factor `L` of a symmetric positive semidefinite `W = L L^T` (one copy
+//! each for `lti`, the engine and the syntheses). They sit below every other `lti` module except
+//! `schur`, so that those never need each other for them (`bdschur`, `reduce` and `weighted` share
+//! the SVD). Balancing and the eigenvalues of a real matrix are `schur`'s (the one real Schur path),
+//! re-exported here for the callers that know them by this path.
 
-use super::{LtiError, Mat};
-use nalgebra::{Complex, DMatrix};
+use super::Mat;
 
-type C64 = Complex<f64>;
-
-/// Diagonal balancing by powers of 2: returns `(D^-1 A D, d)` with `D = diag(d)`.
-///
-/// Parlett–Reinsch iteration as in LAPACK `dgebal` (job 'S', scaling only, no permutation) and
-/// EISPACK `balanc`: for each index the row and column 1-norms (off the diagonal) are brought within
-/// a factor 2 of each other, and a scaling is kept only if it lowers their sum by at least 5 %.
-/// Rows or columns that are zero off the diagonal are left alone. Every `d_i` is an integer power of
-/// 2, so the similarity is exact in floating point (barring underflow).
-///
-/// # Panics
-/// If `a` is not square.
-#[track_caller]
-pub fn balance(a: &Mat) -> (Mat, Vec<f64>) {
-    assert!(
-        a.is_square(),
-        "balance: matrix must be square, is {}x{}",
-        a.nrows(),
-        a.ncols()
-    );
-    const RADIX: f64 = 2.0;
-    const SQRDX: f64 = RADIX * RADIX;
-    const MAX_SWEEPS: usize = 200;
-    let n = a.nrows();
-    let mut b = a.clone();
-    let mut d = vec![1.0; n];
-    for _ in 0..MAX_SWEEPS {
-        let mut done = true;
-        for i in 0..n {
-            let mut c = 0.0;
-            let mut r = 0.0;
-            for j in 0..n {
-                if j != i {
-                    c += b[(j, i)].abs();
-                    r += b[(i, j)].abs();
-                }
-            }
-            if c == 0.0 || r == 0.0 || !c.is_finite() || !r.is_finite() {
-                continue;
-            }
-            let s = c + r;
-            let mut f = 1.0;
-            let g = r / RADIX;
-            while c < g {
-                f *= RADIX;
-                c *= SQRDX;
-            }
-            let g = r * RADIX;
-            while c > g {
-                f /= RADIX;
-                c /= SQRDX;
-            }
-            if (c + r) / f < 0.95 * s {
-                done = false;
-                d[i] *= f;
-                let g = 1.0 / f;
-                for j in 0..n {
-                    b[(i, j)] *= g;
-                }
-                for j in 0..n {
-                    b[(j, i)] *= f;
-                }
-            }
-        }
-        if done {
-            break;
-        }
-    }
-    (b, d)
-}
-
-/// Eigenvalues of a real square matrix (unsorted), via balancing and the real Schur form; falls back
-/// to looser deflation tolerances and then to the complex Schur form if the QR iteration stalls.
-pub fn eigenvalues(a: &Mat) -> Result<Vec<C64>, LtiError> {
-    let n = a.nrows();
-    assert!(
-        a.is_square(),
-        "eigenvalues: matrix must be square, is {}x{}",
-        n,
-        a.ncols()
-    );
-    if n == 0 {
-        return Ok(Vec::new());
-    }
-    let (ab, _) = balance(a);
-    let max_it = 100 * n.max(2);
-    for eps in [f64::EPSILON, 8.0 * f64::EPSILON, 64.0 * f64::EPSILON] {
-        if let Some(s) = nalgebra::Schur::try_new(ab.clone(), eps, max_it) {
-            return Ok(s.complex_eigenvalues().iter().copied().collect());
-        }
-    }
-    let abc: DMatrix<C64> = ab.map(|v| C64::new(v, 0.0));
-    if let Some(s) = nalgebra::Schur::try_new(abc, 8.0 * f64::EPSILON, max_it) {
-        let (_, t) = s.unpack();
-        return Ok((0..n).map(|i| t[(i, i)]).collect());
-    }
-    Err(LtiError::NotConverged {
-        what: "Schur QR iteration for the eigenvalues of A",
-        iterations: max_it,
-    })
-}
+pub use super::schur::{balance, eigenvalues};
 
 /// Thin SVD `M = U diag(s) V^T` by one-sided Jacobi (Hestenes 1958; Demmel & Veselic 1992):
 /// columns of `M V` are orthogonalised by plane rotations until every pair is orthogonal to

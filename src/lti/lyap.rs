@@ -18,97 +18,12 @@
 //!   (`A Wc + Wc A^T + B B^T = 0`, `A^T Wo + Wo A + C^T C = 0`) or discrete
 //!   (`A Wc A^T - Wc + B B^T = 0`, `A^T Wo A - Wo + C^T C = 0`), sharing one Schur form of `A`.
 //!
-//! The real Schur form is nalgebra's (`nalgebra::Schur`, Francis double-shift QR); its 2x2 blocks
-//! carry complex-conjugate eigenvalue pairs. Residual helpers report the relative residual
+//! The real Schur form is the crate's one ([`super::schur::RealSchur`], LAPACK `dlahqr`); its 2x2
+//! blocks carry complex-conjugate eigenvalue pairs. Residual helpers report the relative residual
 //! `||R||_F / (||A||_F ||X||_F + ||Q||_F)` (see each function for its exact denominator).
 
+use super::schur::RealSchur;
 use super::{LtiError, Mat, StateSpace, TimeDomain};
-use nalgebra::Complex;
-
-/// A real Schur form `A = U T U^T` with `T` upper quasi-triangular (entries below the first
-/// subdiagonal exactly zero; a nonzero subdiagonal entry marks a 2x2 block).
-#[derive(Clone, Debug)]
-pub(crate) struct RealSchur {
-    /// Orthogonal factor U.
-    pub(crate) u: Mat,
-    /// Quasi-triangular factor T.
-    pub(crate) t: Mat,
-}
-
-impl RealSchur {
-    /// Real Schur form of `a`; `what` names the matrix in the error if the QR iteration stalls.
-    pub(crate) fn new(a: &Mat, what: &'static str) -> Result<Self, LtiError> {
-        let n = a.nrows();
-        if n == 0 {
-            return Ok(Self {
-                u: Mat::zeros(0, 0),
-                t: Mat::zeros(0, 0),
-            });
-        }
-        // nalgebra counts one iteration per QR sweep or deflation; LAPACK allows 30 sweeps per
-        // eigenvalue, 100 per eigenvalue is generous and still bounded.
-        let max_iter = 100 * n.max(10);
-        let s = nalgebra::Schur::try_new(a.clone(), f64::EPSILON, max_iter).ok_or(
-            LtiError::NotConverged {
-                what,
-                iterations: max_iter,
-            },
-        )?;
-        let (u, mut t) = s.unpack();
-        for j in 0..n {
-            for i in j + 2..n {
-                t[(i, j)] = 0.0;
-            }
-        }
-        Ok(Self { u, t })
-    }
-
-    /// As [`RealSchur::new`], falling back to the crate's LAPACK dlahqr port
-    /// (`schur::try_real_schur`) when nalgebra's iteration stalls (seen on GLA design loops with
-    /// repeated modes). Opt-in: callers whose results were established with nalgebra's form keep
-    /// `new`, whose failure they handle.
-    pub(crate) fn new_with_fallback(a: &Mat, what: &'static str) -> Result<Self, LtiError> {
-        match Self::new(a, what) {
-            Ok(s) => Ok(s),
-            Err(e) => {
-                let (u, mut t) = super::schur::try_real_schur(a).map_err(|_| e)?;
-                let n = t.nrows();
-                for j in 0..n {
-                    for i in j + 2..n {
-                        t[(i, j)] = 0.0;
-                    }
-                }
-                Ok(Self { u, t })
-            }
-        }
-    }
-
-    /// Eigenvalues read off the diagonal blocks of T.
-    pub(crate) fn eigenvalues(&self) -> Vec<Complex<f64>> {
-        let mut out = Vec::with_capacity(self.t.nrows());
-        for (k, p) in blocks(&self.t) {
-            if p == 1 {
-                out.push(Complex::new(self.t[(k, k)], 0.0));
-            } else {
-                let (a, b) = (self.t[(k, k)], self.t[(k, k + 1)]);
-                let (c, d) = (self.t[(k + 1, k)], self.t[(k + 1, k + 1)]);
-                let half = 0.5 * (a - d);
-                let disc = half * half + b * c;
-                let mid = 0.5 * (a + d);
-                if disc >= 0.0 {
-                    let r = disc.sqrt();
-                    out.push(Complex::new(mid + r, 0.0));
-                    out.push(Complex::new(mid - r, 0.0));
-                } else {
-                    let r = (-disc).sqrt();
-                    out.push(Complex::new(mid, r));
-                    out.push(Complex::new(mid, -r));
-                }
-            }
-        }
-        out
-    }
-}
 
 /// Diagonal blocks `(start, size)` of an upper quasi-triangular matrix.
 pub(crate) fn blocks(t: &Mat) -> Vec<(usize, usize)> {
@@ -416,7 +331,7 @@ pub fn lyap(a: &Mat, q: &Mat) -> Result<Mat, LtiError> {
     let n = a.nrows();
     check_shape("A", a, n, n)?;
     check_shape("Q", q, n, n)?;
-    let sch = RealSchur::new_with_fallback(a, "real Schur form of A")?;
+    let sch = RealSchur::new(a, "real Schur form of A")?;
     lyap_schur(&sch, q, false)
 }
 
@@ -429,7 +344,7 @@ pub fn dlyap(a: &Mat, q: &Mat) -> Result<Mat, LtiError> {
     let n = a.nrows();
     check_shape("A", a, n, n)?;
     check_shape("Q", q, n, n)?;
-    let sch = RealSchur::new_with_fallback(a, "real Schur form of A")?;
+    let sch = RealSchur::new(a, "real Schur form of A")?;
     dlyap_schur(&sch, q, false)
 }
 
@@ -483,7 +398,7 @@ pub fn sylvester_residual(a: &Mat, b: &Mat, c: &Mat, x: &Mat) -> f64 {
 /// negative real part (continuous) or lies strictly inside the unit circle (discrete).
 pub fn gramians<T: TimeDomain>(sys: &StateSpace<T>) -> Result<(Mat, Mat), LtiError> {
     let a = sys.a();
-    let sch = RealSchur::new_with_fallback(a, "real Schur form of A (Gramians)")?;
+    let sch = RealSchur::new(a, "real Schur form of A (Gramians)")?;
     let eig = sch.eigenvalues();
     let discrete = sys.time().sample_time().is_some();
     if discrete {

@@ -36,7 +36,9 @@
 //! Frobenius norms of the Markov parameters); K. Zhou, J. C. Doyle and K. Glover, Robust and
 //! Optimal Control, Prentice Hall, 1996, Lemma 4.4 and §4.4.
 
-use super::lyap::{blocks, dlyap_schur, lyap_schur, RealSchur};
+use super::freq::HessForm;
+use super::lyap::{blocks, dlyap_schur, lyap_schur};
+use super::schur::{eigenvalues, RealSchur};
 use super::{LtiError, Mat, StateSpace, TimeDomain};
 use nalgebra::{Complex, DMatrix};
 
@@ -167,7 +169,23 @@ fn hamiltonian(a: &Mat, b: &Mat, c: &Mat, d: &Mat, gamma: f64) -> Option<Mat> {
 /// on its own long before.
 const MAX_ITER: usize = 60;
 
-/// H-infinity norm of a continuous realisation with stable `A` (Schur form given).
+/// H-infinity norm of a continuous realisation with stable `A` (Schur form given), with
+/// `sigma(w)` = `sigma_max(G(j w))` of the system whose norm is sought (`w = inf` included).
+///
+/// `sigma` is the realisation itself ([`SchurEval`]) for a continuous system; for a discrete one
+/// it evaluates the discrete realisation at `z = (1 + j w) / (1 - j w)` (Laub's Hessenberg method,
+/// [`super::freq`]), and `(a, b, c, d)` (the bilinear transform) serve only to locate the
+/// frequencies through the Hamiltonian. The bilinear transform is an unstructured rounding
+/// perturbation of size `eps ||M||` (`M = (I + A)^-1`) and the Schur form of `Ac` another one of
+/// size `eps ||Ac||`: for a system whose transfer function is zero by an exact cancellation (an
+/// MDF's own residual `R_ii = Q_i V_i`, whose lightly damped model modes `Q_i` makes unobservable)
+/// such a perturbation breaks the cancellation, and its response at those modes is rounding times
+/// the large internal gains. Measured on the reference family's `R_ii` (136 states, 400-point grid
+/// peak 4e-12, 6e-13, 3e-12) at their peak near 0.21 rad/s: 2.0e-8, 1.4e-7, 3.7e-7 through the
+/// Schur form of `Ac` (backward error `||U T U^T - Ac|| = 2e-10 = 4e-15 ||Ac||`, `||Ac||` up to
+/// 1.2e5), 9e-12, 5e-12, 2e-11 by a dense solve of `(Ac, Bc, Cc, Dc)`, 2e-12, 2e-12, 4e-12 by a
+/// dense solve of the discrete realisation, 4e-12, 4e-13, 3e-12 by the Hessenberg form of the
+/// balanced discrete `A` (used here). The norms of the other, well-conditioned systems agree.
 fn hinf_continuous(
     a: &Mat,
     b: &Mat,
@@ -175,22 +193,23 @@ fn hinf_continuous(
     d: &Mat,
     sch: &RealSchur,
     rel_tol: f64,
-    fallback: bool,
+    sigma: &dyn Fn(f64) -> f64,
 ) -> Result<HinfNorm, LtiError> {
     if a.nrows() == 0 {
         return Ok(HinfNorm {
-            value: sigma_max_real(d),
+            value: sigma(f64::INFINITY),
             omega_rad_s: 0.0,
         });
     }
-    let ev = SchurEval::new(sch, b, c, d);
     // Initial lower bound: infinite frequency, DC, and the pole frequencies.
     let mut best = HinfNorm {
-        value: sigma_max_real(d),
+        value: sigma(f64::INFINITY),
         omega_rad_s: f64::INFINITY,
     };
+    // The Hamiltonian needs gamma > sigma_max(D) of the realisation it is built from.
+    let sigma_d = sigma_max_real(d);
     let try_w = |w: f64, best: &mut HinfNorm| {
-        let s = ev.sigma_max(w);
+        let s = sigma(w);
         if s > best.value {
             *best = HinfNorm {
                 value: s,
@@ -214,19 +233,13 @@ fn hinf_continuous(
         });
     }
     for _ in 0..MAX_ITER {
-        let gamma = (1.0 + 2.0 * rel_tol) * best.value;
+        let gamma = (1.0 + 2.0 * rel_tol) * best.value.max(sigma_d);
         let h = hamiltonian(a, b, c, d, gamma)
             .ok_or(LtiError::Singular("H-infinity: gamma^2 I - D^T D"))?;
         let hn = h.norm();
-        let what = "real Schur form of the H-infinity Hamiltonian";
-        let eig = if fallback {
-            match RealSchur::new(&h, what) {
-                Ok(sch) => sch.eigenvalues(),
-                Err(_) => super::linalg::eigenvalues(&h)?,
-            }
-        } else {
-            RealSchur::new(&h, what)?.eigenvalues()
-        };
+        // Eigenvalues only, so balanced first: the Hamiltonian's blocks are scaled very differently.
+        // Eigenvalues only, so balanced first: the Hamiltonian's blocks are scaled very differently.
+        let eig = eigenvalues(&h)?;
         // Eigenvalues within rounding of the imaginary axis. A spurious one (a lightly damped
         // eigenvalue) only costs an evaluation: the midpoint test below rejects it.
         let mut ws: Vec<f64> = eig
@@ -260,15 +273,9 @@ fn check_tol(rel_tol: f64) -> Result<(), LtiError> {
     Ok(())
 }
 
-/// Stability check shared by both norms; returns the Schur form of A (the H2 norm falls back to
-/// the crate's LAPACK-style QR where nalgebra's stalls; the H-infinity path keeps nalgebra's form
-/// its results were established with).
+/// Stability check shared by both norms; returns the Schur form of A.
 fn stable_schur<T: TimeDomain>(sys: &StateSpace<T>, norm: &str) -> Result<RealSchur, LtiError> {
-    let sch = if norm == "H2" {
-        RealSchur::new_with_fallback(sys.a(), "real Schur form of A")?
-    } else {
-        RealSchur::new(sys.a(), "real Schur form of A")?
-    };
+    let sch = RealSchur::new(sys.a(), "real Schur form of A")?;
     let discrete = sys.time().sample_time().is_some();
     for l in sch.eigenvalues() {
         let unstable = if discrete {
@@ -298,7 +305,18 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
     check_tol(rel_tol)?;
     let sch = stable_schur(sys, "H-infinity")?;
     match sys.time().sample_time() {
-        None => hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol, false),
+        None => {
+            let ev = SchurEval::new(&sch, sys.b(), sys.c(), sys.d());
+            let d_gain = sigma_max_real(sys.d());
+            let sigma = |w: f64| {
+                if w.is_finite() {
+                    ev.sigma_max(w)
+                } else {
+                    d_gain
+                }
+            };
+            hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol, &sigma)
+        }
         Some(dt) => {
             let n = sys.n_states();
             let id = Mat::identity(n, n);
@@ -311,7 +329,17 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
             let cc = sys.c() * &m * s2;
             let dc = sys.d() - sys.c() * &m * sys.b();
             let sch_c = RealSchur::new(&ac, "real Schur form of the bilinear-transformed A")?;
-            let h = hinf_continuous(&ac, &bc, &cc, &dc, &sch_c, rel_tol, false)?;
+            // The discrete response at z = (1 + j w) / (1 - j w) = e^(j 2 atan w) (z = -1 at w = inf).
+            let hf = HessForm::new(sys.a(), sys.b(), sys.c(), sys.d());
+            let sigma = |w: f64| {
+                let z = if w.is_finite() {
+                    Complex::new(1.0, w) / Complex::new(1.0, -w)
+                } else {
+                    Complex::new(-1.0, 0.0)
+                };
+                sigma_max_complex(hf.eval(z))
+            };
+            let h = hinf_continuous(&ac, &bc, &cc, &dc, &sch_c, rel_tol, &sigma)?;
             // e^(j theta) <-> j tan(theta / 2); atan(inf) = pi / 2 gives the Nyquist frequency.
             Ok(HinfNorm {
                 value: h.value,
@@ -321,24 +349,15 @@ pub fn hinf_norm<T: TimeDomain>(sys: &StateSpace<T>, rel_tol: f64) -> Result<Hin
     }
 }
 
-/// [`hinf_norm`] of a stable continuous system whose Schur forms (of A and of the Hamiltonians)
-/// fall back to the crate's own QR iterations where nalgebra's stall: for the structured synthesis,
-/// which evaluates thousands of closed loops and must not lose one to a stalled iteration. Not
-/// used where a caller handles the failure itself (the MDF synthesis falls back to a grid peak,
-/// which is the more accurate figure for its near-zero residual systems).
+/// [`hinf_norm`] of a stable continuous system, under the name the structured synthesis and its
+/// tests know. Once a fallback (nalgebra's Schur iteration, then the crate's own where nalgebra's
+/// stalled); since there is one real Schur path ([`RealSchur`], [`eigenvalues`]) it is the same
+/// computation as [`hinf_norm`].
 pub fn hinf_norm_fallback(
     sys: &StateSpace<crate::lti::Continuous>,
     rel_tol: f64,
 ) -> Result<HinfNorm, LtiError> {
-    check_tol(rel_tol)?;
-    let sch = RealSchur::new_with_fallback(sys.a(), "real Schur form of A")?;
-    if let Some(l) = sch.eigenvalues().into_iter().find(|l| l.re >= 0.0) {
-        return Err(LtiError::Precondition(format!(
-            "H-infinity norm needs a stable system, but A has the eigenvalue {} {:+}i",
-            l.re, l.im
-        )));
-    }
-    hinf_continuous(sys.a(), sys.b(), sys.c(), sys.d(), &sch, rel_tol, true)
+    hinf_norm(sys, rel_tol)
 }
 
 /// H2 norm of a stable system: `sqrt(trace(C Wc C^T))` in continuous time (requires `D = 0`,

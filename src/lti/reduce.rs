@@ -31,7 +31,7 @@ use super::bdschur::solve_quasi_triangular_sylvester;
 pub(crate) use super::linalg::jacobi_svd;
 use super::linalg::psd_factor;
 use super::lyap::gramians;
-use super::schur::{eigenvalues_of_schur, householder_reflectors, reorder_schur, try_real_schur};
+use super::schur::{eigenvalues_of_schur, householder_reflectors, reorder_schur, RealSchur};
 use super::{LtiError, Mat, StateSpace, TimeDomain};
 use nalgebra::Complex;
 
@@ -167,7 +167,7 @@ pub fn stable_unstable_split<T: TimeDomain>(
 ) -> Result<(StateSpace<T>, StateSpace<T>), LtiError> {
     let (n, m, p) = (sys.n_states(), sys.n_inputs(), sys.n_outputs());
     let empty = |d: Mat| sys.with_matrices(Mat::zeros(0, 0), Mat::zeros(0, m), Mat::zeros(p, 0), d);
-    let (mut q, mut t) = try_real_schur(sys.a())?;
+    let RealSchur { u: mut q, mut t } = RealSchur::new(sys.a(), "real Schur form of A")?;
     let select: Vec<bool> = eigenvalues_of_schur(&t)
         .iter()
         .map(|&l| is_stable(sys.time(), l))
@@ -626,7 +626,7 @@ mod tests {
         let mut rng = Rng(55);
         let gc = random_stable(&mut rng, 10, 2, 2);
         // A_d = 0.9 A / rho(A) + 0.05 I has its eigenvalues in the disc |z| <= 0.95.
-        let (_, t) = try_real_schur(gc.a()).unwrap();
+        let t = RealSchur::new(gc.a(), "test").unwrap().t;
         let rho = eigenvalues_of_schur(&t)
             .iter()
             .map(|l| l.norm())
@@ -678,7 +678,7 @@ mod tests {
             .unwrap();
         let (gs, gu) = stable_unstable_split(&g).unwrap();
         assert_eq!((gs.n_states(), gu.n_states()), (8, 3));
-        let (_, tu) = try_real_schur(gu.a()).unwrap();
+        let tu = RealSchur::new(gu.a(), "test").unwrap().t;
         let known = [
             Complex::new(0.5, 0.0),
             Complex::new(0.2, 3.0),

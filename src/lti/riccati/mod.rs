@@ -54,7 +54,7 @@ mod tests {
     use super::*;
     use crate::lti::linalg::spectral_radius;
     use crate::lti::lyap::tests::SplitMix;
-    use crate::lti::lyap::RealSchur;
+    use crate::lti::schur::RealSchur;
     use crate::lti::{LtiError, Mat};
     use nalgebra::dmatrix;
 

@@ -6,20 +6,15 @@ use super::blocks::standardize_block;
 use super::householder::larfg;
 use crate::lti::{LtiError, Mat};
 
-/// Real Schur decomposition: returns `(Q, T)` with `Q` orthogonal, `T` quasi upper triangular in
-/// standard form and `A = Q T Q^T`.
+/// Real Schur decomposition (the algorithm behind [`super::RealSchur`]): returns `(Q, T)` with `Q`
+/// orthogonal, `T` quasi upper triangular in standard form (entries below the first subdiagonal
+/// exactly zero) and `A = Q T Q^T`. With `want_q = false` the orthogonal factor is not accumulated
+/// (the returned `Q` is empty, 0 x 0) and only `T` is of use (its eigenvalues): the same
+/// transformations of `T`, about a third fewer flops.
 ///
-/// Panics if `A` is not square or has a non-finite entry, or if the QR iteration does not converge
-/// (never observed for finite input); [`try_real_schur`] returns those cases as errors.
-pub fn real_schur(a: &Mat) -> (Mat, Mat) {
-    match try_real_schur(a) {
-        Ok(qt) => qt,
-        Err(e) => panic!("real_schur: {e}"),
-    }
-}
-
-/// Real Schur decomposition as [`real_schur`], with bad input and non-convergence as errors.
-pub fn try_real_schur(a: &Mat) -> Result<(Mat, Mat), LtiError> {
+/// Errors: `A` not square, a non-finite entry, or a QR iteration that does not converge (never
+/// observed for finite input).
+pub(super) fn try_real_schur(a: &Mat, want_q: bool) -> Result<(Mat, Mat), LtiError> {
     let n = a.nrows();
     if a.ncols() != n {
         return Err(LtiError::Dimension {
@@ -38,9 +33,22 @@ pub fn try_real_schur(a: &Mat) -> Result<(Mat, Mat), LtiError> {
     if n <= 1 {
         return Ok((Mat::identity(n, n), a.clone()));
     }
-    let (mut q, mut t) = nalgebra::linalg::Hessenberg::new(a.clone()).unpack();
-    hqr(&mut t, &mut q)?;
-    Ok((q, t))
+    let hess = nalgebra::linalg::Hessenberg::new(a.clone());
+    if want_q {
+        let (mut q, mut t) = hess.unpack();
+        hqr(&mut t, Some(&mut q))?;
+        Ok((q, t))
+    } else {
+        let mut t = hess.unpack_h();
+        hqr(&mut t, None)?;
+        Ok((Mat::zeros(0, 0), t))
+    }
+}
+
+/// [`try_real_schur`] with `Q`, panicking on failure (the tests of this module and `reorder`).
+#[cfg(test)]
+pub(super) fn real_schur(a: &Mat) -> (Mat, Mat) {
+    try_real_schur(a, true).expect("real Schur form")
 }
 
 /// Applies `I - t1 u u^T`, `u = [1, v2, v3][..nr]` (nr = 2 or 3), from the left to rows
@@ -89,9 +97,9 @@ fn reflect_cols(m: &mut Mat, k: usize, nr: usize, r0: usize, r1: usize, v2: f64,
     }
 }
 
-/// Francis double-shift QR iteration on an upper Hessenberg `h`, accumulating into `z`
-/// (LAPACK 3.12 `dlahqr` with WANTT = WANTZ = true, ILO = 1, IHI = N).
-fn hqr(h: &mut Mat, z: &mut Mat) -> Result<(), LtiError> {
+/// Francis double-shift QR iteration on an upper Hessenberg `h`, accumulating into `z` when given
+/// (LAPACK 3.12 `dlahqr` with WANTT = true, WANTZ = `z.is_some()`, ILO = 1, IHI = N).
+fn hqr(h: &mut Mat, mut z: Option<&mut Mat>) -> Result<(), LtiError> {
     let n = h.nrows();
     for j in 0..n {
         for i in j + 2..n {
@@ -122,7 +130,7 @@ fn hqr(h: &mut Mat, z: &mut Mat) -> Result<(), LtiError> {
             // Look for two consecutive small subdiagonal elements.
             let (m, v) = bulge_start(h, l, i, rts, ulp);
             // Double-shift QR step: chase the bulge from row m to row i.
-            chase_bulge(h, z, l, m, i, v);
+            chase_bulge(h, z.as_deref_mut(), l, m, i, v);
         }
         if !converged {
             return Err(LtiError::NotConverged {
@@ -132,7 +140,10 @@ fn hqr(h: &mut Mat, z: &mut Mat) -> Result<(), LtiError> {
         }
         if l + 1 == i {
             // A 2x2 block has split off: standardise it.
-            standardize_block(h, &mut [z], l);
+            match z.as_deref_mut() {
+                Some(z) => standardize_block(h, &mut [z], l),
+                None => standardize_block(h, &mut [], l),
+            }
         }
         kdefl = 0;
         if l == 0 {
@@ -277,7 +288,14 @@ fn bulge_start(
 
 /// The double-shift QR step: chases the bulge started by `v` at row `m` down to row `i`,
 /// accumulating the reflectors into `z` (`dlahqr`; extracted from [`hqr`]).
-fn chase_bulge(h: &mut Mat, z: &mut Mat, l: usize, m: usize, i: usize, mut v: [f64; 3]) {
+fn chase_bulge(
+    h: &mut Mat,
+    mut z: Option<&mut Mat>,
+    l: usize,
+    m: usize,
+    i: usize,
+    mut v: [f64; 3],
+) {
     let n = h.nrows();
     for k in m..i {
         let nr = 3.min(i - k + 1);
@@ -300,7 +318,9 @@ fn chase_bulge(h: &mut Mat, z: &mut Mat, l: usize, m: usize, i: usize, mut v: [f
         reflect_rows(h, k, nr, k, n, v[1], v3, t1);
         let last = if nr == 3 { (k + 3).min(i) } else { i };
         reflect_cols(h, k, nr, 0, last + 1, v[1], v3, t1);
-        reflect_cols(z, k, nr, 0, n, v[1], v3, t1);
+        if let Some(z) = z.as_deref_mut() {
+            reflect_cols(z, k, nr, 0, n, v[1], v3, t1);
+        }
     }
 }
 
@@ -400,12 +420,12 @@ mod tests {
             assert_eq!(t, a);
         }
         assert!(matches!(
-            try_real_schur(&Mat::zeros(2, 3)),
+            try_real_schur(&Mat::zeros(2, 3), true),
             Err(LtiError::Dimension { .. })
         ));
         let a = dmatrix![1.0, f64::NAN; 0.0, 1.0];
         assert!(matches!(
-            try_real_schur(&a),
+            try_real_schur(&a, true),
             Err(LtiError::NonFinite { row: 0, col: 1, .. })
         ));
         let (q, t) = real_schur(&Mat::zeros(0, 0));
