@@ -735,4 +735,45 @@ mod tests {
         let s = StateSpace::gain(dmatrix![3.0, 4.0], Continuous, &["a", "b"], &["y"]).unwrap();
         assert!((hinf_norm(&s, 1e-9).unwrap().value - 5.0).abs() < 1e-14);
     }
+
+    /// An observer's output error `r = y - C xh` on its own model is zero for every input (known
+    /// answer 0: the error `x - xh` starts at 0 and obeys `e+ = F e`). The cascade realisation has
+    /// a lightly damped mode (|z| = 0.999998, 0.2 rad/s at dt = 0.002 s), a mode near z = -1 (so
+    /// `||(I + A)^-1||` is large) and entries up to 1e4, as the MDFs' `R_ii` (see
+    /// [`hinf_continuous`]). Measured ratio to the model's norm: 3.1e-15 with the discrete
+    /// evaluation, 9.8e-12 when the frequencies are evaluated through the Schur form of the
+    /// bilinear-transformed `A` (the evaluator before issue 12); tolerance 1e-13.
+    #[test]
+    fn discrete_norm_of_an_exact_cancellation_is_at_rounding_level() {
+        let dt = 0.002;
+        let (w, zeta) = (0.2f64, 0.005);
+        let (r, th) = ((-zeta * w * dt).exp(), w * (1.0 - zeta * zeta).sqrt() * dt);
+        let a = dmatrix![
+            r * th.cos(), -r * th.sin() * 1e4, 0.0, 0.0;
+            r * th.sin() * 1e-4, r * th.cos(), 0.0, 0.0;
+            0.0, 0.0, 0.5, 1e4;
+            0.0, 0.0, 0.0, -0.9999
+        ];
+        let n = 4;
+        let f = Mat::identity(n, n) * 0.5;
+        let l = &a - &f; // C = I, so A - L C = F.
+        let mut big = Mat::zeros(2 * n, 2 * n);
+        big.view_mut((0, 0), (n, n)).copy_from(&a);
+        big.view_mut((n, 0), (n, n)).copy_from(&l);
+        big.view_mut((n, n), (n, n)).copy_from(&f);
+        let b = dmatrix![1.0, 0.3; 0.0, 1e-4; 0.5, 0.0; 0.0, 1.0];
+        let mut bb = Mat::zeros(2 * n, 2);
+        bb.view_mut((0, 0), (n, 2)).copy_from(&b);
+        bb.view_mut((n, 0), (n, 2)).copy_from(&b);
+        let mut cc = Mat::zeros(n, 2 * n);
+        cc.view_mut((0, 0), (n, n)).copy_from(&Mat::identity(n, n));
+        cc.view_mut((0, n), (n, n))
+            .copy_from(&(-Mat::identity(n, n)));
+        let model =
+            StateSpace::new(a, b, Mat::identity(n, n), Mat::zeros(n, 2), Discrete { dt }).unwrap();
+        let cascade = StateSpace::new(big, bb, cc, Mat::zeros(n, 2), Discrete { dt }).unwrap();
+        let g = hinf_norm(&model, 1e-6).unwrap().value;
+        let r = hinf_norm(&cascade, 1e-6).unwrap().value;
+        assert!(r <= 1e-13 * g, "cascade {r:e} vs model {g:e}");
+    }
 }
