@@ -238,7 +238,6 @@ fn hinf_continuous(
             .ok_or(LtiError::Singular("H-infinity: gamma^2 I - D^T D"))?;
         let hn = h.norm();
         // Eigenvalues only, so balanced first: the Hamiltonian's blocks are scaled very differently.
-        // Eigenvalues only, so balanced first: the Hamiltonian's blocks are scaled very differently.
         let eig = eigenvalues(&h)?;
         // Eigenvalues within rounding of the imaginary axis. A spurious one (a lightly damped
         // eigenvalue) only costs an evaluation: the midpoint test below rejects it.
