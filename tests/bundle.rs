@@ -568,3 +568,21 @@ fn validate_catches_bundles_built_in_code() {
         .to_string()
         .contains("switching.initial_case"));
 }
+
+/// Every number of the committed bundles is read as written: parse, write and parse again give the
+/// same bundle, bit for bit. serde_json's default float parser is not correctly rounded (it can be
+/// one ulp off), so before `float_roundtrip` a bundle written by `sweep tune --write-bundle` from
+/// the reference bundle differed from it in the last bit of some controller entries.
+#[test]
+fn committed_bundles_read_back_bit_for_bit() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["bundles/reference.json", "bundles/noise-aware.json"] {
+        let text = std::fs::read_to_string(root.join(name)).unwrap();
+        let once = Bundle::from_json_str(&text).unwrap();
+        let twice = Bundle::from_json_str(&once.to_json_string()).unwrap();
+        assert!(
+            once == twice,
+            "{name}: a number changed on write and re-read"
+        );
+    }
+}
