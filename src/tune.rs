@@ -216,10 +216,12 @@ pub struct Condition {
 }
 
 impl TuneOptions {
-    /// The default grid: 109 candidates (alpha 0 or 2, beta 1 or 3, lambda 0.05 / 0.2 / 1 1/s,
+    /// The default grid: 108 settings (alpha 0 or 2, beta 1 or 3, lambda 0.05 / 0.2 / 1 1/s,
     /// omega_0 0.5 / 1 / 2 rad/s, zeta 1, with and without normalisation, a 1 deg or 3 deg
-    /// detection step), noise at 1/100, 1/10 and 1 times the typical level, 4 realisations, the
-    /// paper's timing (step at 1 s, gust at 15 s).
+    /// detection step) plus the bundle's own when it is not one of them, noise at 1/100, 1/10 and 1
+    /// times the typical level, 4 realisations, the paper's timing (step at 1 s, gust at 15 s), the
+    /// default mass conditions ([`TuneOptions::conditions`]) and the main job's 10 gust lengths for
+    /// the envelope constraint.
     pub fn defaults(threads: usize) -> Self {
         TuneOptions {
             noise_factors: vec![0.01, 0.1, 1.0],
