@@ -273,6 +273,17 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
     let ns = head.iter().position(|h| h == "n_seeds").unwrap();
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
     assert!(rows.iter().all(|x| &x[ns] == "2"), "{env}");
+    // A bad input: exit 2, one line naming `frag`, nothing written.
+    let refused = |args: &[&str], frag: &str| {
+        let o = sweep(args, dir);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains(frag) && e.trim().lines().count() == 1,
+            "{args:?}: {e}"
+        );
+        assert!(!dir.join("bad").exists());
+    };
     for (args, frag) in [
         (&["--noise", "-1x"][..], "--noise"),
         (&["--turbulence", "sigma=1,L=-5"][..], "--turbulence"),
@@ -281,21 +292,14 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
         (&["--noise", "missing.toml"][..], "missing.toml"),
         (&["--amplitude", "0"][..], "turbulence alone"),
     ] {
-        let o = sweep(
+        refused(
             &[
                 &["--hgust", "8", "--cases", "300g", "--quiet", "--out", "bad"],
                 args,
             ]
             .concat(),
-            dir,
+            frag,
         );
-        let e = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
-        assert!(
-            e.contains(frag) && e.trim().lines().count() == 1,
-            "{args:?}: {e}"
-        );
-        assert!(!dir.join("bad").exists());
     }
     let o = sweep(&["tune", "--seeds", "0", "--out", "bad"], dir);
     assert_eq!(o.status.code(), Some(2));
@@ -306,14 +310,7 @@ fn noisy_shards_merge_to_the_whole_run_and_bad_inputs_exit_2() {
         (&["--mass", "1"][..], "--mass"),
         (&["--square-period", "0,fast"][..], "--square-period"),
     ] {
-        let o = sweep(&[&["tune", "--out", "bad"][..], args].concat(), dir);
-        let e = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
-        assert!(
-            e.contains(frag) && e.trim().lines().count() == 1,
-            "{args:?}: {e}"
-        );
-        assert!(!dir.join("bad").exists());
+        refused(&[&["tune", "--out", "bad"][..], args].concat(), frag);
     }
     // A level file naming an output the plant lacks.
     std::fs::write(dir.join("n.toml"), "[std]\naz_tip = 0.1\n").unwrap();
