@@ -72,17 +72,20 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
             opts.noise = l;
         }
     }
-    let list = |s: &str, what: &str| -> Result<Vec<f64>, CliError> {
+    // A comma-separated list of finite numbers, each > 0 (or >= 0 with `zero_ok`); `want` says
+    // what an item must be in the error.
+    let numbers = |s: &str, what: &str, zero_ok: bool, want: &str| -> Result<Vec<f64>, CliError> {
         s.split(',')
             .map(|x| match x.trim().parse::<f64>() {
-                Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+                Ok(v) if v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0)) => Ok(v),
                 _ => Err(CliError::bad(format!(
-                    "{what} '{s}': '{}' is not a positive number",
+                    "{what} '{s}': '{}' is not {want}",
                     x.trim()
                 ))),
             })
             .collect()
     };
+    let list = |s: &str, what: &str| numbers(s, what, false, "a positive number");
     if let Some(s) = &a.step_deg {
         opts.exc_u_ail_rad = list(s, "--step-deg")?
             .into_iter()
@@ -101,16 +104,7 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
         opts.exc_periods_s = vec![e.square_period_s];
     }
     if let Some(p) = &a.square_period {
-        opts.exc_periods_s = p
-            .split(',')
-            .map(|x| match x.trim().parse::<f64>() {
-                Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-                _ => Err(CliError::bad(format!(
-                    "--square-period '{p}': '{}' is not a period >= 0 s",
-                    x.trim()
-                ))),
-            })
-            .collect::<Result<_, _>>()?;
+        opts.exc_periods_s = numbers(p, "--square-period", true, "a period >= 0 s")?;
     }
     if let Some(s) = &a.lambda {
         opts.lambdas = list(s, "--lambda")?;
