@@ -811,8 +811,9 @@ fn run_steps(lid: u32, col0: u32, g: u32, col: u32, lead: RunParams, use_ctrl: b
             }
             sync(coop);
             if g == 0u {
+                // The true case counts only in the detection window.
                 var tc = runs[col].true_case;
-                if lead.slot == NO_SLOT {
+                if lead.slot == NO_SLOT && k >= hdr.k_detect {
                     tc = nearest_case(tip_mass_at(lead, t));
                 }
                 evaluate_and_switch(k, col, tc);

@@ -557,7 +557,7 @@ impl<'a, T: Real> Block<'a, T> {
         let k_detect = h.k_detect as usize;
         // The true case of this step: during a ramp the design case nearest the current tip mass
         // (one for the block, whose runs share the trajectory); for a constant mass the run's own.
-        let ramp_case = (self.first.slot == NO_SLOT).then(|| {
+        let ramp_case = (k >= k_detect && self.first.slot == NO_SLOT).then(|| {
             let case_kg = self.batch.mat(h.case_mass, 1, h.n_cases);
             crate::trajectory::nearest_case(m_now, case_kg)
         });
