@@ -75,54 +75,75 @@ macro_rules! row_pass {
     }};
 }
 
-/// The kernel for one element type and one register file; see the module documentation.
+/// One pairwise tile: `$r` rows from `i0` of the single column `xj` (`k` long) into `oj`, as 8
+/// interleaved partial sums over `k ≡ l (mod 8)`, added pairwise.
+macro_rules! pair_tile {
+    ($t:ty, $r:expr, $d:expr, $a:expr, $xj:expr, $oj:expr, $i0:expr, $acc:expr) => {{
+        let Dims { k, lda, .. } = $d;
+        let mut p = [[0.0 as $t; $r]; 8];
+        let mut kk = 0;
+        while kk + 8 <= k {
+            for l in 0..8 {
+                let b = $xj[kk + l];
+                let ac: &[$t; $r] = (&$a[(kk + l) * lda + $i0..][..$r])
+                    .try_into()
+                    .expect("tile rows");
+                for r in 0..$r {
+                    p[l][r] = ac[r].mul_add(b, p[l][r]);
+                }
+            }
+            kk += 8;
+        }
+        for l in 0..k - kk {
+            let b = $xj[kk + l];
+            let ac: &[$t; $r] = (&$a[(kk + l) * lda + $i0..][..$r])
+                .try_into()
+                .expect("tile rows");
+            for r in 0..$r {
+                p[l][r] = ac[r].mul_add(b, p[l][r]);
+            }
+        }
+        let o = &mut $oj[$i0..][..$r];
+        for (r, ov) in o.iter_mut().enumerate() {
+            let sum = ((p[0][r] + p[4][r]) + (p[1][r] + p[5][r]))
+                + ((p[2][r] + p[6][r]) + (p[3][r] + p[7][r]));
+            *ov = if $acc { *ov + sum } else { sum };
+        }
+    }};
+}
+
+/// The kernel for one element type and one register file; see the module documentation. `$rmain`
+/// rows per tile of the main path, `$rpair` per tile of the pairwise path (one vector register of
+/// rows: 8 accumulators).
 macro_rules! kernel {
-    ($name:ident, $t:ty, $rmain:expr, $target:literal) => {
+    ($name:ident, $t:ty, $rmain:expr, $rpair:expr, $target:literal) => {
         /// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; column-major with the leading
         /// dimensions of `d`, sizes checked by the caller.
         #[multiversion(targets($target))]
-        // `row_pass!` with 1-row tiles writes `i0 + 1 <= m`, the form of the other passes.
         #[allow(clippy::int_plus_one)]
         fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool) {
             let Dims {
                 m,
-                k,
                 n,
-                lda,
                 ldx,
                 ldo,
+                ..
             } = d;
-            if m < 4 {
-                // Rows of MDF outputs and the like: each element a dot product of length k, summed in
-                // 8 interleaved partial sums (vectorised along k), the same for every column; four
-                // columns at a time so that their chains overlap (the last group repeats its last
-                // column's data, computed and not stored).
-                for g in 0..n.div_ceil(4) {
-                    let nc = 4.min(n - 4 * g);
-                    let xs: [&[$t]; 4] =
-                        std::array::from_fn(|c| &x[(4 * g + c.min(nc - 1)) * ldx..][..k]);
-                    for i in 0..m {
-                        let mut p = [[0.0 as $t; 8]; 4];
-                        let mut kk = 0;
-                        while kk + 8 <= k {
-                            for c in 0..4 {
-                                for l in 0..8 {
-                                    p[c][l] = a[(kk + l) * lda + i].mul_add(xs[c][kk + l], p[c][l]);
-                                }
-                            }
-                            kk += 8;
-                        }
-                        for c in 0..4 {
-                            for l in 0..k - kk {
-                                p[c][l] = a[(kk + l) * lda + i].mul_add(xs[c][kk + l], p[c][l]);
-                            }
-                        }
-                        for (c, pc) in p.iter().enumerate().take(nc) {
-                            let sum = ((pc[0] + pc[4]) + (pc[1] + pc[5]))
-                                + ((pc[2] + pc[6]) + (pc[3] + pc[7]));
-                            let ov = &mut out[(4 * g + c) * ldo + i];
-                            *ov = if acc { *ov + sum } else { sum };
-                        }
+            if n < 4 {
+                // One, two or three result columns (an MDF's residual, a controller's commands):
+                // four-column tiles would waste most of their accumulators, so each column gets 8
+                // partial sums along k instead, vectorised along the rows.
+                for j in 0..n {
+                    let xj = &x[j * ldx..][..d.k];
+                    let oj = &mut out[j * ldo..][..m];
+                    let mut i0 = 0;
+                    while i0 + $rpair <= m {
+                        pair_tile!($t, $rpair, d, a, xj, oj, i0, acc);
+                        i0 += $rpair;
+                    }
+                    while i0 < m {
+                        pair_tile!($t, 1, d, a, xj, oj, i0, acc);
+                        i0 += 1;
                     }
                 }
                 return;
@@ -180,10 +201,10 @@ impl Dims {
 // the type (12 accumulators; AVX2 has 16 registers, AVX-512 32). A tile wider than the register
 // file spills its accumulators on every k: the first kernel used the AVX-512 tile (24 x 4 f64 = 24
 // registers) on AVX2 too, where it ran at about a third of the FMA peak (issue 11, BENCHMARKS.md).
-kernel!(gemm_f64_avx512, f64, 24, "x86_64+avx512f+avx512vl+fma");
-kernel!(gemm_f64_avx2, f64, 12, "x86_64+avx2+fma");
-kernel!(gemm_f32_avx512, f32, 48, "x86_64+avx512f+avx512vl+fma");
-kernel!(gemm_f32_avx2, f32, 24, "x86_64+avx2+fma");
+kernel!(gemm_f64_avx512, f64, 24, 8, "x86_64+avx512f+avx512vl+fma");
+kernel!(gemm_f64_avx2, f64, 12, 4, "x86_64+avx2+fma");
+kernel!(gemm_f32_avx512, f32, 48, 16, "x86_64+avx512f+avx512vl+fma");
+kernel!(gemm_f32_avx2, f32, 24, 8, "x86_64+avx2+fma");
 
 /// Consecutive diagonal blocks of 1 and 2 states of a block-diagonal matrix, starting at state
 /// `start`, as three diagonals: `out[start + i] += dg[i] x[i] + lo[i] x[i - 1] + up[i] x[i + 1]`
@@ -205,36 +226,41 @@ pub struct Tridiagonal<T> {
 /// call and vectors are two lanes wide).
 macro_rules! elementwise {
     ($tri:ident, $flush:ident, $t:ty) => {
-        /// `out[c][seg] += T x[c][seg]` for every column `c` (column stride `nx` in `x` and `out`)
-        /// and every segment of `segs`; each element `fma(up, x[i + 1], fma(lo, x[i - 1], dg x[i]))`,
-        /// vectorised along the states of a column.
+        /// `out[seg] += T x[seg]` for every run and every segment of `segs`, in the runs-contiguous
+        /// layout (state `i` of the `nb` runs at `i * nb..(i + 1) * nb` in `x` and `out`); each
+        /// element `fma(up, x[i + 1], fma(lo, x[i - 1], dg x[i]))`, vectorised along the runs.
         #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-        pub fn $tri(out: &mut [$t], x: &[$t], nx: usize, segs: &[Tridiagonal<$t>]) {
-            if nx == 0 {
+        pub fn $tri(out: &mut [$t], x: &[$t], nb: usize, segs: &[Tridiagonal<$t>]) {
+            if nb == 0 {
                 return;
             }
-            for (xc, oc) in x.chunks_exact(nx).zip(out.chunks_exact_mut(nx)) {
-                for sg in segs {
-                    let len = sg.dg.len();
-                    let xs = &xc[sg.start..sg.start + len];
-                    let os = &mut oc[sg.start..sg.start + len];
+            let col = |i: usize| &x[i * nb..][..nb];
+            for sg in segs {
+                let len = sg.dg.len();
+                for j in 0..len {
+                    let i = sg.start + j;
+                    let (x0, d) = (col(i), sg.dg[j]);
+                    let o = &mut out[i * nb..][..nb];
                     if len == 1 {
-                        os[0] += sg.dg[0] * xs[0];
-                        continue;
-                    }
-                    os[0] += sg.up[0].mul_add(xs[1], sg.dg[0] * xs[0]);
-                    let l = len - 1;
-                    os[l] += sg.lo[l].mul_add(xs[l - 1], sg.dg[l] * xs[l]);
-                    let inner = os[1..l]
-                        .iter_mut()
-                        .zip(&xs[..l - 1])
-                        .zip(&xs[1..l])
-                        .zip(&xs[2..])
-                        .zip(&sg.dg[1..l])
-                        .zip(&sg.lo[1..l])
-                        .zip(&sg.up[1..l]);
-                    for ((((((o, &xp), &x0), &xn), &d), &lo), &up) in inner {
-                        *o += up.mul_add(xn, lo.mul_add(xp, d * x0));
+                        for (o, &x0) in o.iter_mut().zip(x0) {
+                            *o += d * x0;
+                        }
+                    } else if j == 0 {
+                        let up = sg.up[0];
+                        for ((o, &x0), &xn) in o.iter_mut().zip(x0).zip(col(i + 1)) {
+                            *o += up.mul_add(xn, d * x0);
+                        }
+                    } else if j == len - 1 {
+                        let lo = sg.lo[j];
+                        for ((o, &x0), &xp) in o.iter_mut().zip(x0).zip(col(i - 1)) {
+                            *o += lo.mul_add(xp, d * x0);
+                        }
+                    } else {
+                        let (lo, up) = (sg.lo[j], sg.up[j]);
+                        let inner = o.iter_mut().zip(x0).zip(col(i - 1)).zip(col(i + 1));
+                        for (((o, &x0), &xp), &xn) in inner {
+                            *o += up.mul_add(xn, lo.mul_add(xp, d * x0));
+                        }
                     }
                 }
             }

@@ -1,12 +1,15 @@
 //! CPU backend: the reference implementation of the closed loop of DESIGN.md §3.
 //!
-//! Runs are grouped into blocks that share a mass trajectory, so at every step all columns of a block
-//! use the same plant matrices and each step is a small matrix-matrix product (`Phi X` with X the
-//! n x B block of states). Blocks are independent and stepped in parallel with rayon; the result of a
+//! Runs are grouped into blocks that share a mass trajectory, so at every step all runs of a block
+//! use the same plant matrices and each step is a small matrix-matrix product. A block's signals are
+//! stored runs-contiguous: the states are a B x n matrix `X` (one row per run, each state's B values
+//! contiguous), and a step is `X' = X Phi^T + V G^T`, so every product, however few rows its system
+//! has (an MDF's one residual, a controller's two commands), is vectorised along the B runs, and so
+//! are the per-run stages between the products. Blocks are independent and stepped in parallel with rayon; the result of a
 //! block does not depend on which thread ran it, so results are bit-identical for any thread count.
 //! Precision is a parameter: f64 is the reference, f32 the fast path (and what the GPU computes).
 //!
-//! Per step k (t = k dt), for each run (column):
+//! Per step k (t = k dt), for each run (row of the block):
 //! 1. plant outputs without command feedthrough: `y = C x + D_w w[k]`;
 //! 2. every controller i (Eq. 24 structure, zero feedthrough in the paper): `u_i = C_i z_i + D_i y_i`;
 //! 3. command `u = sum_i s_i u_i` (mmac), `u_true` (matched), `u_fixed` (fixed) or 0 (open loop), plus
@@ -36,13 +39,14 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     /// To f64.
     fn f64(self) -> f64;
     /// `out = a x`, or `out += a x` when `acc` (column-major, contiguous slices of sizes m x n,
-    /// m x k, k x n): the engine's own kernel (`engine/dense.rs`), bit-identical per column.
+    /// m x k, k x n): the engine's own kernel (`engine/dense.rs`), bit-identical per row (per run:
+    /// the engine calls it with `a` the runs-contiguous signals and `x` a transposed matrix).
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
     /// [`Real::gemm`] with leading dimensions (`engine::dense::Dims`).
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool);
-    /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal system
-    /// (`engine::dense::tridiagonal_f64`).
-    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]);
+    /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal system, runs-contiguous with `nb`
+    /// runs (`engine::dense::tridiagonal_f64`).
+    fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]);
     /// `dst = src` with entries below `below` in magnitude set to zero (`engine::dense::flush_f64`).
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self);
     /// State entries smaller in magnitude than this are set to zero after every update (and matrix
@@ -67,8 +71,8 @@ impl Real for f64 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f64_ld(out, a, x, d, acc);
     }
-    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]) {
-        super::dense::tridiagonal_f64(out, x, nx, segs);
+    fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]) {
+        super::dense::tridiagonal_f64(out, x, nb, segs);
     }
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
         super::dense::flush_f64(dst, src, below);
@@ -93,8 +97,8 @@ impl Real for f32 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f32_ld(out, a, x, d, acc);
     }
-    fn tridiagonal(out: &mut [Self], x: &[Self], nx: usize, segs: &[Tridiagonal<Self>]) {
-        super::dense::tridiagonal_f32(out, x, nx, segs);
+    fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]) {
+        super::dense::tridiagonal_f32(out, x, nb, segs);
     }
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
         super::dense::flush_f32(dst, src, below);
@@ -149,12 +153,13 @@ pub struct CpuResult {
     pub histories: Vec<RunHistory>,
 }
 
-/// Matrices of one discrete system converted to the stepping precision.
+/// Matrices of one discrete system converted to the stepping precision, stored transposed (`a_t` is
+/// `A^T`) for the runs-contiguous products `X A^T` of a block (module header).
 struct Sys<T: Real> {
-    a: DMatrix<T>,
-    b: DMatrix<T>,
-    c: DMatrix<T>,
-    d: DMatrix<T>,
+    a_t: DMatrix<T>,
+    b_t: DMatrix<T>,
+    c_t: DMatrix<T>,
+    d_t: DMatrix<T>,
     every: usize,
 }
 
@@ -162,13 +167,19 @@ fn to_mat<T: Real>(data: &[f64], rows: u32, cols: u32) -> DMatrix<T> {
     DMatrix::from_row_iterator(rows as usize, cols as usize, data.iter().map(|&v| T::of(v)))
 }
 
+/// The transpose of the row-major `rows x cols` matrix `data`, converted (its column-major storage
+/// is `data` itself).
+fn to_mat_t<T: Real>(data: &[f64], rows: u32, cols: u32) -> DMatrix<T> {
+    DMatrix::from_iterator(cols as usize, rows as usize, data.iter().map(|&v| T::of(v)))
+}
+
 impl<T: Real> Sys<T> {
     fn new(batch: &Batch, s: &SysDesc) -> Self {
         Self {
-            a: to_mat(batch.mat(s.a, s.n_x, s.n_x), s.n_x, s.n_x),
-            b: to_mat(batch.mat(s.b, s.n_x, s.n_u), s.n_x, s.n_u),
-            c: to_mat(batch.mat(s.c, s.n_y, s.n_x), s.n_y, s.n_x),
-            d: to_mat(batch.mat(s.d, s.n_y, s.n_u), s.n_y, s.n_u),
+            a_t: to_mat_t(batch.mat(s.a, s.n_x, s.n_x), s.n_x, s.n_x),
+            b_t: to_mat_t(batch.mat(s.b, s.n_x, s.n_u), s.n_x, s.n_u),
+            c_t: to_mat_t(batch.mat(s.c, s.n_y, s.n_x), s.n_y, s.n_x),
+            d_t: to_mat_t(batch.mat(s.d, s.n_y, s.n_u), s.n_y, s.n_u),
             every: s.every.max(1) as usize,
         }
     }
@@ -213,16 +224,17 @@ struct Prepared<T: Real> {
 
 /// A discrete system (a plant slot, an MDF, a controller) in block-diagonal coordinates `x = T z`:
 /// `Phi_z = T^-1 Phi T` block diagonal, `G_z = T^-1 G`, `C_z = C T`, `D` unchanged. Diagonal blocks
-/// of 3 states and more are stored as their own small matrices and stepped with the dense kernel on
-/// the block's rows; the runs of 1 x 1 and 2 x 2 blocks (real and complex-pair modes: most of them)
-/// as three diagonals, vectorised along a column's states.
+/// of 3 states and more are stored as their own small (transposed) matrices and stepped with the
+/// dense kernel on the block's states; the runs of 1 x 1 and 2 x 2 blocks (real and complex-pair
+/// modes: most of them) as three diagonals, vectorised along the runs. `g_t`, `c_t`, `d_t` are
+/// transposed, as in [`Sys`].
 struct Structured<T: Real> {
-    blocks: Vec<(usize, DMatrix<T>)>,
+    blocks_t: Vec<(usize, DMatrix<T>)>,
     /// The runs of consecutive blocks of 1 or 2 states, as three diagonals.
     small: Vec<Tridiagonal<T>>,
-    g: DMatrix<T>,
-    c: DMatrix<T>,
-    d: DMatrix<T>,
+    g_t: DMatrix<T>,
+    c_t: DMatrix<T>,
+    d_t: DMatrix<T>,
 }
 
 /// Blocks of at most this many states are stepped as plain coefficients ([`Structured`]).
@@ -281,39 +293,40 @@ impl<T: Real> Structured<T> {
             }
         }
         Some(Self {
-            blocks: large
-                .map(|&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).into_owned())))
+            blocks_t: large
+                .map(|&(r, k)| (r, cast(&bd.a.view((r, r), (k, k)).transpose())))
                 .collect(),
             small,
-            g: cast(&(&bd.inverse * g)),
-            c: cast(&(c * &bd.transform)),
-            d: cast(d),
+            g_t: cast(&(&bd.inverse * g).transpose()),
+            c_t: cast(&(c * &bd.transform).transpose()),
+            d_t: cast(&d.transpose()),
         })
     }
 
-    /// `xn = Phi_z x + G_z v` block by block (each state: `G_z v` plus the block row's products).
+    /// `xn = x Phi_z^T + v G_z^T` (runs-contiguous, B x n) block by block (each state: `G_z v` plus
+    /// the block row's products).
     fn advance(&self, xn: &mut DMatrix<T>, x: &DMatrix<T>, v: &DMatrix<T>) {
-        mul(xn, &self.g, v);
-        let (nx, nb) = x.shape();
-        for (r, a) in &self.blocks {
-            let k = a.nrows();
+        mul(xn, v, &self.g_t);
+        let nb = x.nrows();
+        for (r, a_t) in &self.blocks_t {
+            let k = a_t.nrows();
             let d = Dims {
-                m: k,
+                m: nb,
                 k,
-                n: nb,
-                lda: k,
-                ldx: nx,
-                ldo: nx,
+                n: k,
+                lda: nb,
+                ldx: k,
+                ldo: nb,
             };
             T::gemm_ld(
-                &mut xn.as_mut_slice()[*r..],
-                a.as_slice(),
-                &x.as_slice()[*r..],
+                &mut xn.as_mut_slice()[r * nb..],
+                &x.as_slice()[r * nb..],
+                a_t.as_slice(),
                 d,
                 true,
             );
         }
-        T::tridiagonal(xn.as_mut_slice(), x.as_slice(), nx, &self.small);
+        T::tridiagonal(xn.as_mut_slice(), x.as_slice(), nb, &self.small);
     }
 }
 

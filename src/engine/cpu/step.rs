@@ -20,6 +20,7 @@ pub(super) type BlockResult = (Vec<(usize, RunOutput)>, Vec<RunHistory>);
 
 /// Makes the new state `xn` the current state `x`: copied with the entries smaller in magnitude
 /// than [`Real::FLUSH_BELOW`] set to zero when `flush`, swapped otherwise.
+#[inline(always)]
 pub(super) fn commit<T: Real>(x: &mut DMatrix<T>, xn: &mut DMatrix<T>, flush: bool) {
     if flush {
         T::flush_into(x.as_mut_slice(), xn.as_slice(), T::FLUSH_BELOW);
@@ -28,28 +29,30 @@ pub(super) fn commit<T: Real>(x: &mut DMatrix<T>, xn: &mut DMatrix<T>, flush: bo
     }
 }
 
-/// `out = a * x` (no allocation).
-pub(super) fn mul<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
-    let mkn = (a.nrows(), a.ncols(), x.ncols());
-    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, false);
+/// `out = x * a_t` (no allocation): runs-contiguous signals `x` (B x k) times a transposed matrix
+/// (k x m).
+#[inline(always)]
+pub(super) fn mul<T: Real>(out: &mut DMatrix<T>, x: &DMatrix<T>, a_t: &DMatrix<T>) {
+    let mkn = (x.nrows(), x.ncols(), a_t.ncols());
+    T::gemm(out.as_mut_slice(), x.as_slice(), a_t.as_slice(), mkn, false);
 }
 
-/// `out += a * x`.
-fn mul_add<T: Real>(out: &mut DMatrix<T>, a: &DMatrix<T>, x: &DMatrix<T>) {
-    let mkn = (a.nrows(), a.ncols(), x.ncols());
-    T::gemm(out.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, true);
+/// `out += x * a_t`.
+#[inline(always)]
+fn mul_add<T: Real>(out: &mut DMatrix<T>, x: &DMatrix<T>, a_t: &DMatrix<T>) {
+    let mkn = (x.nrows(), x.ncols(), a_t.ncols());
+    T::gemm(out.as_mut_slice(), x.as_slice(), a_t.as_slice(), mkn, true);
 }
 
-/// Gathers rows `idx` of `src` into `dst` (dst has idx.len() rows).
+/// Gathers signals `idx` (columns) of `src` into `dst` (dst has idx.len() columns).
+#[inline(always)]
 fn gather<T: Real>(dst: &mut DMatrix<T>, src: &DMatrix<T>, idx: &[usize]) {
     for (r, &i) in idx.iter().enumerate() {
-        for c in 0..src.ncols() {
-            dst[(r, c)] = src[(i, c)];
-        }
+        dst.column_mut(r).copy_from(&src.column(i));
     }
 }
 
-/// Per-block state of one MDF or controller.
+/// Per-block state of one MDF or controller (runs-contiguous: one row per run).
 struct SubState<T: Real> {
     x: DMatrix<T>,
     xn: DMatrix<T>,
@@ -60,44 +63,48 @@ struct SubState<T: Real> {
 impl<T: Real> SubState<T> {
     fn new(s: &Sys<T>, cols: usize) -> Self {
         Self {
-            x: DMatrix::zeros(s.a.nrows(), cols),
-            xn: DMatrix::zeros(s.a.nrows(), cols),
-            inp: DMatrix::zeros(s.b.ncols(), cols),
-            out: DMatrix::zeros(s.c.nrows(), cols),
+            x: DMatrix::zeros(cols, s.a_t.nrows()),
+            xn: DMatrix::zeros(cols, s.a_t.nrows()),
+            inp: DMatrix::zeros(cols, s.b_t.nrows()),
+            out: DMatrix::zeros(cols, s.c_t.ncols()),
         }
     }
     /// Output from the current state and input: out = C x + D inp.
+    #[inline(always)]
     fn output(&mut self, s: &Routed<T>) {
-        let (c, d) = match &s.fast {
-            Some(f) => (&f.c, &f.d),
-            None => (&s.sys.c, &s.sys.d),
+        let (c_t, d_t) = match &s.fast {
+            Some(f) => (&f.c_t, &f.d_t),
+            None => (&s.sys.c_t, &s.sys.d_t),
         };
-        mul(&mut self.out, c, &self.x);
-        mul_add(&mut self.out, d, &self.inp);
+        mul(&mut self.out, &self.x, c_t);
+        mul_add(&mut self.out, &self.inp, d_t);
     }
     /// State update x = A x + B inp.
+    #[inline(always)]
     fn advance(&mut self, s: &Routed<T>, flush: bool) {
         match &s.fast {
             Some(f) => f.advance(&mut self.xn, &self.x, &self.inp),
             None => {
-                mul(&mut self.xn, &s.sys.a, &self.x);
-                mul_add(&mut self.xn, &s.sys.b, &self.inp);
+                mul(&mut self.xn, &self.x, &s.sys.a_t);
+                mul_add(&mut self.xn, &self.inp, &s.sys.b_t);
             }
         }
         commit(&mut self.x, &mut self.xn, flush);
     }
 }
 
-/// Current plant matrices of a block (interpolated on the mass grid while a ramp is active).
+/// Current plant matrices of a block (interpolated on the mass grid while a ramp is active),
+/// transposed as in `Sys`.
 struct PlantNow<T: Real> {
-    phi: DMatrix<T>,
-    g: DMatrix<T>,
-    c: DMatrix<T>,
-    d: DMatrix<T>,
+    phi_t: DMatrix<T>,
+    g_t: DMatrix<T>,
+    c_t: DMatrix<T>,
+    d_t: DMatrix<T>,
     key: (usize, usize, u64),
 }
 
 impl<T: Real> PlantNow<T> {
+    #[inline(always)]
     fn set(&mut self, plants: &[Sys<T>], (i, j, theta): (usize, usize, f64)) {
         let key = (i, j, theta.to_bits());
         if key == self.key {
@@ -106,26 +113,27 @@ impl<T: Real> PlantNow<T> {
         self.key = key;
         let (p, q) = (&plants[i], &plants[j]);
         if theta == 0.0 {
-            self.phi.copy_from(&p.a);
-            self.g.copy_from(&p.b);
-            self.c.copy_from(&p.c);
-            self.d.copy_from(&p.d);
+            self.phi_t.copy_from(&p.a_t);
+            self.g_t.copy_from(&p.b_t);
+            self.c_t.copy_from(&p.c_t);
+            self.d_t.copy_from(&p.d_t);
         } else {
             let (w0, w1) = (T::of(1.0 - theta), T::of(theta));
-            self.phi
-                .zip_zip_apply(&p.a, &q.a, |o, a, b| *o = a * w0 + b * w1);
-            self.g
-                .zip_zip_apply(&p.b, &q.b, |o, a, b| *o = a * w0 + b * w1);
-            self.c
-                .zip_zip_apply(&p.c, &q.c, |o, a, b| *o = a * w0 + b * w1);
-            self.d
-                .zip_zip_apply(&p.d, &q.d, |o, a, b| *o = a * w0 + b * w1);
+            self.phi_t
+                .zip_zip_apply(&p.a_t, &q.a_t, |o, a, b| *o = a * w0 + b * w1);
+            self.g_t
+                .zip_zip_apply(&p.b_t, &q.b_t, |o, a, b| *o = a * w0 + b * w1);
+            self.c_t
+                .zip_zip_apply(&p.c_t, &q.c_t, |o, a, b| *o = a * w0 + b * w1);
+            self.d_t
+                .zip_zip_apply(&p.d_t, &q.d_t, |o, a, b| *o = a * w0 + b * w1);
         }
     }
 }
 
 /// The state of one block while it steps: plant matrices of the current mass, states, outputs and
-/// commands (one column per run), controllers and MDFs, per-run detection state and results.
+/// commands (one row per run, runs-contiguous), controllers and MDFs, per-run detection state and
+/// results.
 struct Block<'a, T: Real> {
     batch: &'a Batch,
     prep: &'a Prepared<T>,
@@ -138,9 +146,9 @@ struct Block<'a, T: Real> {
     x: DMatrix<T>,
     xn: DMatrix<T>,
     y: DMatrix<T>,
-    /// Inputs per column: u_ail, u_rud, w[k], w[k + 1].
+    /// Inputs per run (columns): u_ail, u_rud, w[k], w[k + 1].
     v: DMatrix<T>,
-    /// MDF input signals per column: [y; u].
+    /// MDF input signals per run (columns): [y; u].
     sig: DMatrix<T>,
     use_ctrl: bool,
     use_mdf: bool,
@@ -154,6 +162,8 @@ struct Block<'a, T: Real> {
     u_prev: Vec<[f64; 2]>,
     out: Vec<RunOutput>,
     alive: Vec<bool>,
+    /// Scratch per run: an output diverged at this step.
+    bad: Vec<bool>,
     hist: Vec<(usize, RunHistory)>,
     /// Sensor-noise standard deviation of every plant output, when the batch has noise.
     noise_std: Option<Vec<f64>>,
@@ -174,7 +184,39 @@ fn gauss3(seed: u32, stream: u32, k: u32) -> [f64; 3] {
 }
 
 /// Steps one block of runs (all with the same mass trajectory) through the whole time window.
+///
+/// The per-run stages between the products are plain loops over a block's runs; on x86-64 with
+/// AVX2 and FMA (detected at run time) the whole step is compiled for them, so those loops run
+/// 4 or 8 lanes wide instead of the baseline's 2. The arithmetic is the same either way (no
+/// contraction into FMA: Rust never fuses `a * b + c`), so are the bits.
 pub(super) fn step_block<T: Real>(
+    batch: &Batch,
+    prep: &Prepared<T>,
+    runs: &[usize],
+    history_runs: &[usize],
+) -> BlockResult {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the target features of `step_block_avx2` were detected on this CPU just now.
+        return unsafe { step_block_avx2(batch, prep, runs, history_runs) };
+    }
+    step_block_any(batch, prep, runs, history_runs)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn step_block_avx2<T: Real>(
+    batch: &Batch,
+    prep: &Prepared<T>,
+    runs: &[usize],
+    history_runs: &[usize],
+) -> BlockResult {
+    step_block_any(batch, prep, runs, history_runs)
+}
+
+/// The body of [`step_block`]; it and the stages it calls are inlined into each target's copy.
+#[inline(always)]
+fn step_block_any<T: Real>(
     batch: &Batch,
     prep: &Prepared<T>,
     runs: &[usize],
@@ -208,10 +250,10 @@ impl<'a, T: Real> Block<'a, T> {
             first.slot as usize
         }];
         let plant = PlantNow {
-            phi: p0.a.clone(),
-            g: p0.b.clone(),
-            c: p0.c.clone(),
-            d: p0.d.clone(),
+            phi_t: p0.a_t.clone(),
+            g_t: p0.b_t.clone(),
+            c_t: p0.c_t.clone(),
+            d_t: p0.d_t.clone(),
             key: (usize::MAX, 0, 0),
         };
         let fast = if first.slot == NO_SLOT {
@@ -301,11 +343,11 @@ impl<'a, T: Real> Block<'a, T> {
             first,
             plant,
             fast,
-            x: DMatrix::<T>::zeros(nx, nb),
-            xn: DMatrix::<T>::zeros(nx, nb),
-            y: DMatrix::<T>::zeros(ny, nb),
-            v: DMatrix::<T>::zeros(4, nb),
-            sig: DMatrix::<T>::zeros(ny + 2, nb),
+            x: DMatrix::<T>::zeros(nb, nx),
+            xn: DMatrix::<T>::zeros(nb, nx),
+            y: DMatrix::<T>::zeros(nb, ny),
+            v: DMatrix::<T>::zeros(nb, 4),
+            sig: DMatrix::<T>::zeros(nb, ny + 2),
             use_ctrl,
             use_mdf,
             ctrl,
@@ -317,11 +359,13 @@ impl<'a, T: Real> Block<'a, T> {
             u_prev: vec![[0.0f64; 2]; nb],
             out,
             alive: vec![true; nb],
+            bad: vec![false; nb],
             hist,
         }
     }
 
     /// Step k (t = k dt): the six stages of the `cpu` module header, in order.
+    #[inline(always)]
     fn step(&mut self, k: usize) {
         #[allow(clippy::cast_precision_loss)]
         let t = k as f64 * self.batch.header.dt_s;
@@ -337,6 +381,7 @@ impl<'a, T: Real> Block<'a, T> {
     }
 
     /// The plant of the tip mass at t (interpolated on the grid for a trajectory off the slots).
+    #[inline(always)]
     fn set_plant(&mut self, t: f64) -> f64 {
         let h = &self.batch.header;
         let grid = &self.batch.slot_mass_kg[..h.n_grid as usize];
@@ -355,6 +400,7 @@ impl<'a, T: Real> Block<'a, T> {
 
     /// 1. Gust samples (1-cosine plus turbulence), outputs without command feedthrough, and the
     ///    sensor noise on the measured outputs.
+    #[inline(always)]
     fn gust_and_outputs(&mut self, k: usize, t: f64) {
         let batch = self.batch;
         let h = &batch.header;
@@ -376,19 +422,19 @@ impl<'a, T: Real> Block<'a, T> {
                 w1 += r.turb_sigma_mps * f.output(&xn);
                 self.tx[c] = xn;
             }
-            self.v[(2, c)] = T::of(w0);
-            self.v[(3, c)] = T::of(w1);
-            self.v[(0, c)] = T::zero();
-            self.v[(1, c)] = T::zero();
+            self.v[(c, 2)] = T::of(w0);
+            self.v[(c, 3)] = T::of(w1);
+            self.v[(c, 0)] = T::zero();
+            self.v[(c, 1)] = T::zero();
         }
         match self.fast {
             Some(f) => {
-                mul(&mut self.y, &f.c, &self.x);
-                mul_add(&mut self.y, &f.d, &self.v);
+                mul(&mut self.y, &self.x, &f.c_t);
+                mul_add(&mut self.y, &self.v, &f.d_t);
             }
             None => {
-                mul(&mut self.y, &self.plant.c, &self.x);
-                mul_add(&mut self.y, &self.plant.d, &self.v);
+                mul(&mut self.y, &self.x, &self.plant.c_t);
+                mul_add(&mut self.y, &self.v, &self.plant.d_t);
             }
         }
         if let Some(std) = &self.noise_std {
@@ -406,13 +452,14 @@ impl<'a, T: Real> Block<'a, T> {
                     let g = gauss(r.seed, STREAM_SENSOR, k32, j as u32);
                     let n = if k == 0 { g } else { a * self.nz[c][j] + b * g };
                     self.nz[c][j] = n;
-                    self.y[(j, c)] += T::of(r.noise_scale * sj * n);
+                    self.y[(c, j)] += T::of(r.noise_scale * sj * n);
                 }
             }
         }
     }
 
     /// 2. Controllers (outputs held between their updates).
+    #[inline(always)]
     fn controller_outputs(&mut self, k: usize) {
         for (i, cs) in self.ctrl.iter_mut().enumerate() {
             let cr = &self.prep.ctrls[i];
@@ -424,14 +471,16 @@ impl<'a, T: Real> Block<'a, T> {
     }
 
     /// Adds `w` times the command of controller `case` in column `c` to `u`.
+    #[inline(always)]
     fn ctrl_command(&self, u: &mut [f64; 2], case: usize, w: f64, c: usize) {
         let cr = &self.prep.ctrls[case];
         for (o, &dst) in cr.outputs.iter().enumerate() {
-            u[dst] += w * self.ctrl[case].out[(o, c)].f64();
+            u[dst] += w * self.ctrl[case].out[(c, o)].f64();
         }
     }
 
     /// The case with the largest switching index `s_i` in column `c` (the first on ties).
+    #[inline(always)]
     fn dominant_case(&self, c: usize) -> u32 {
         let nc = self.batch.header.n_cases as usize;
         let mut bi = 0;
@@ -445,9 +494,10 @@ impl<'a, T: Real> Block<'a, T> {
 
     /// 3. Commands per column (mode mixing, detection excitation, rate and deflection limits);
     /// 4. command feedthrough, WRBM peaks, divergence.
+    #[inline(always)]
     fn commands_and_peaks(&mut self, k: usize, t: f64) {
         let h = &self.batch.header;
-        let (ny, nc, dt) = (h.n_y as usize, h.n_cases as usize, h.dt_s);
+        let (nc, dt) = (h.n_cases as usize, h.dt_s);
         for (c, &ri) in self.runs.iter().enumerate() {
             let r = &self.batch.runs[ri];
             let mut u = [0.0f64; 2];
@@ -484,15 +534,23 @@ impl<'a, T: Real> Block<'a, T> {
                 }
             }
             self.u_prev[c] = u;
-            self.v[(0, c)] = T::of(u[0]);
-            self.v[(1, c)] = T::of(u[1]);
+            self.v[(c, 0)] = T::of(u[0]);
+            self.v[(c, 1)] = T::of(u[1]);
         }
+        // Signal by signal over the block's runs (contiguous slices: vectorised).
         let nb = self.runs.len();
-        for c in 0..nb {
-            for o in 0..ny {
-                let du =
-                    self.plant.d[(o, 0)] * self.v[(0, c)] + self.plant.d[(o, 1)] * self.v[(1, c)];
-                self.y[(o, c)] += du;
+        let (u0, u1) = self.v.as_slice()[..2 * nb].split_at(nb);
+        for (o, yo) in self.y.as_mut_slice().chunks_exact_mut(nb).enumerate() {
+            let (d0, d1) = (self.plant.d_t[(0, o)], self.plant.d_t[(1, o)]);
+            for ((yv, &a), &b) in yo.iter_mut().zip(u0).zip(u1) {
+                *yv += d0 * a + d1 * b;
+            }
+        }
+        // Divergence: an output not finite or beyond the bound (`!(|y| <= bound)`, NaN included).
+        self.bad.fill(false);
+        for yo in self.y.as_slice().chunks_exact(nb) {
+            for (bad, &yv) in self.bad.iter_mut().zip(yo) {
+                *bad |= !(yv.f64().abs() <= h.diverge_bound);
             }
         }
         let wrbm = h.wrbm_row as usize;
@@ -501,16 +559,12 @@ impl<'a, T: Real> Block<'a, T> {
                 continue;
             }
             let r = &self.batch.runs[ri];
-            let bad = (0..ny).any(|o| {
-                let val = self.y[(o, c)].f64();
-                !val.is_finite() || val.abs() > h.diverge_bound
-            });
-            if bad {
+            if self.bad[c] {
                 self.alive[c] = false;
                 self.out[c].status = status::DIVERGED;
                 continue;
             }
-            let wr = self.y[(wrbm, c)].f64();
+            let wr = self.y[(c, wrbm)].f64();
             let kg = r.k_gust as usize;
             if k == kg {
                 self.out[c].wrbm_at_gust_nm = wr;
@@ -532,23 +586,20 @@ impl<'a, T: Real> Block<'a, T> {
     }
 
     /// 5. MDFs, evaluators, switching; `m_now` [kg] is the block's tip mass at this step.
+    #[inline(always)]
     fn evaluate_and_switch(&mut self, k: usize, m_now: f64) {
         let ny = self.batch.header.n_y as usize;
         let nb = self.runs.len();
-        for c in 0..nb {
-            for o in 0..ny {
-                self.sig[(o, c)] = self.y[(o, c)];
-            }
-            self.sig[(ny, c)] = self.v[(0, c)];
-            self.sig[(ny + 1, c)] = self.v[(1, c)];
-        }
+        self.sig.columns_mut(0, ny).copy_from(&self.y);
+        self.sig.column_mut(ny).copy_from(&self.v.column(0));
+        self.sig.column_mut(ny + 1).copy_from(&self.v.column(1));
         for (i, qs) in self.mdf.iter_mut().enumerate() {
             let q = &self.prep.mdfs[i];
             if k.is_multiple_of(q.sys.every) {
                 gather(&mut qs.inp, &self.sig, &q.inputs);
                 qs.output(q);
                 for c in 0..nb {
-                    self.r_now[c][i] = qs.out[(0, c)].f64();
+                    self.r_now[c][i] = qs.out[(c, 0)].f64();
                 }
                 qs.advance(q, self.prep.flush);
             }
@@ -575,16 +626,17 @@ impl<'a, T: Real> Block<'a, T> {
     }
 
     /// Histories of the recorded columns.
+    #[inline(always)]
     fn record_histories(&mut self, t: f64, m_now: f64) {
         let nc = self.batch.header.n_cases as usize;
         let wrbm = self.batch.header.wrbm_row as usize;
         for (c, hh) in &mut self.hist {
             let c = *c;
             hh.t_s.push(t);
-            hh.wrbm_nm.push(self.y[(wrbm, c)].f64());
-            hh.u_ail_rad.push(self.v[(0, c)].f64());
-            hh.u_rud_rad.push(self.v[(1, c)].f64());
-            hh.w_gust_mps.push(self.v[(2, c)].f64());
+            hh.wrbm_nm.push(self.y[(c, wrbm)].f64());
+            hh.u_ail_rad.push(self.v[(c, 0)].f64());
+            hh.u_rud_rad.push(self.v[(c, 1)].f64());
+            hh.w_gust_mps.push(self.v[(c, 2)].f64());
             hh.tip_mass_kg.push(m_now);
             if self.use_mdf {
                 for i in 0..nc {
@@ -597,12 +649,13 @@ impl<'a, T: Real> Block<'a, T> {
     }
 
     /// 6. State updates; a diverged column is zeroed so it stays finite.
+    #[inline(always)]
     fn advance(&mut self, k: usize) {
         match self.fast {
             Some(f) => f.advance(&mut self.xn, &self.x, &self.v),
             None => {
-                mul(&mut self.xn, &self.plant.phi, &self.x);
-                mul_add(&mut self.xn, &self.plant.g, &self.v);
+                mul(&mut self.xn, &self.x, &self.plant.phi_t);
+                mul_add(&mut self.xn, &self.v, &self.plant.g_t);
             }
         }
         commit(&mut self.x, &mut self.xn, self.prep.flush);
@@ -615,9 +668,9 @@ impl<'a, T: Real> Block<'a, T> {
         }
         for c in 0..self.runs.len() {
             if !self.alive[c] {
-                self.x.column_mut(c).fill(T::zero());
+                self.x.row_mut(c).fill(T::zero());
                 for s in self.ctrl.iter_mut().chain(self.mdf.iter_mut()) {
-                    s.x.column_mut(c).fill(T::zero());
+                    s.x.row_mut(c).fill(T::zero());
                 }
             }
         }
@@ -681,11 +734,11 @@ mod tests {
     /// A decaying state stepped in f32 reaches exactly zero instead of lingering subnormal.
     #[test]
     fn a_decaying_f32_state_reaches_zero_not_subnormal() {
-        let mut x = DMatrix::<f32>::from_element(3, 2, 1.0);
-        let a = DMatrix::<f32>::from_diagonal_element(3, 3, 0.5);
+        let mut x = DMatrix::<f32>::from_element(2, 3, 1.0);
+        let a_t = DMatrix::<f32>::from_diagonal_element(3, 3, 0.5);
         let mut xn = x.clone();
         for _ in 0..200 {
-            mul(&mut xn, &a, &x);
+            mul(&mut xn, &x, &a_t);
             commit(&mut x, &mut xn, true);
             assert!(x.iter().all(|v| !v.is_subnormal()));
         }
