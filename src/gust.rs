@@ -25,11 +25,43 @@ pub fn one_minus_cos(
     amplitude_mps: f64,
     airspeed_mps: f64,
 ) -> f64 {
-    let t = t_since_start_s;
-    if !(0.0..=gust_duration_s(hgust_m, airspeed_mps)).contains(&t) {
-        return 0.0;
+    OneMinusCos::new(hgust_m, amplitude_mps, airspeed_mps).at(t_since_start_s)
+}
+
+/// One 1-cosine gust ([`one_minus_cos`]) with its duration worked out once: what a simulation
+/// evaluates at every step (the same bits as [`one_minus_cos`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OneMinusCos {
+    /// H, gust half-length [m].
+    pub hgust_m: f64,
+    /// U, peak gust velocity [m/s].
+    pub amplitude_mps: f64,
+    /// U_inf, true airspeed [m/s].
+    pub airspeed_mps: f64,
+    /// `2 H / U_inf` [s] ([`gust_duration_s`]).
+    pub duration_s: f64,
+}
+
+impl OneMinusCos {
+    /// The gust of half-length `hgust_m` [m] and peak `amplitude_mps` [m/s] at `airspeed_mps` [m/s].
+    pub fn new(hgust_m: f64, amplitude_mps: f64, airspeed_mps: f64) -> Self {
+        Self {
+            hgust_m,
+            amplitude_mps,
+            airspeed_mps,
+            duration_s: gust_duration_s(hgust_m, airspeed_mps),
+        }
     }
-    0.5 * amplitude_mps * (1.0 - (PI * airspeed_mps * t / hgust_m).cos())
+
+    /// Vertical velocity [m/s] at `t_since_start_s` [s] after the gust front reached the point.
+    #[inline]
+    pub fn at(&self, t_since_start_s: f64) -> f64 {
+        let t = t_since_start_s;
+        if !(0.0..=self.duration_s).contains(&t) {
+            return 0.0;
+        }
+        0.5 * self.amplitude_mps * (1.0 - (PI * self.airspeed_mps * t / self.hgust_m).cos())
+    }
 }
 
 /// Time the aircraft needs to fly through a 1-cosine gust of half-length `hgust_m` [m] at

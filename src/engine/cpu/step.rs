@@ -10,7 +10,7 @@ use crate::engine::batch::{
 };
 use crate::engine::evaluator::{Detector, Evaluator, Switching};
 use crate::engine::noise::{gauss, STREAM_SENSOR, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
-use crate::gust::one_minus_cos;
+use crate::gust::OneMinusCos;
 use crate::trajectory::grid_weight;
 use crate::turbulence::DiscreteTurbulence;
 use nalgebra::DMatrix;
@@ -164,6 +164,18 @@ struct Block<'a, T: Real> {
     alive: Vec<bool>,
     /// Scratch per run: an output diverged at this step.
     bad: Vec<bool>,
+    /// Per run: its gust's start [s] and the gust.
+    gusts: Vec<(f64, OneMinusCos)>,
+    /// Earliest gust start and latest gust end of the block [s]; outside (by a step's margin) every
+    /// run's 1-cosine sample is zero.
+    gust_span_s: (f64, f64),
+    /// Some run of the block has turbulence.
+    any_turb: bool,
+    /// Per run: the first step of its detection excitation ([`first_step_at_or_after`]).
+    k_exc: Vec<u32>,
+    /// No run of the block ever commands anything: no controller in use and no excitation, so
+    /// `u = 0` at every step (rate and deflection limits keep it there).
+    u_idle: bool,
     hist: Vec<(usize, RunHistory)>,
     /// Sensor-noise standard deviation of every plant output, when the batch has noise.
     noise_std: Option<Vec<f64>>,
@@ -314,6 +326,17 @@ impl<'a, T: Real> Block<'a, T> {
                 DiscreteTurbulence::from_values(&batch.data[off..off + DiscreteTurbulence::LEN])
             })
             .collect();
+        let gusts: Vec<(f64, OneMinusCos)> = runs
+            .iter()
+            .map(|&ri| {
+                let r = &batch.runs[ri];
+                let g = OneMinusCos::new(r.hgust_m, r.amplitude_mps, h.airspeed_mps);
+                (r.t_gust_s, g)
+            })
+            .collect();
+        let gust_span_s = gusts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (t0, g)| {
+            (a.min(*t0), b.max(t0 + g.duration_s))
+        });
         // Turbulence starts in its stationary distribution: x0 = p0 g.
         let tx = runs
             .iter()
@@ -360,6 +383,14 @@ impl<'a, T: Real> Block<'a, T> {
             out,
             alive: vec![true; nb],
             bad: vec![false; nb],
+            gusts,
+            gust_span_s,
+            any_turb: runs.iter().any(|&r| batch.runs[r].turb_slot != NO_SLOT),
+            k_exc: runs
+                .iter()
+                .map(|&r| first_step_at_or_after(batch.runs[r].exc_t_s, h.dt_s, h.n_steps))
+                .collect(),
+            u_idle: !use_ctrl && runs.iter().all(|&r| batch.runs[r].exc_u_ail_rad == 0.0),
             hist,
         }
     }
@@ -372,7 +403,11 @@ impl<'a, T: Real> Block<'a, T> {
         let m_now = self.set_plant(t);
         self.gust_and_outputs(k, t);
         self.controller_outputs(k);
-        self.commands_and_peaks(k, t);
+        if !self.u_idle {
+            // (With `u_idle`, u = 0 stays in v from stage 1, and its feedthrough adds zeros.)
+            self.commands(k, t);
+        }
+        self.peaks(k);
         if self.use_mdf {
             self.evaluate_and_switch(k, m_now);
         }
@@ -402,17 +437,31 @@ impl<'a, T: Real> Block<'a, T> {
     ///    sensor noise on the measured outputs.
     #[inline(always)]
     fn gust_and_outputs(&mut self, k: usize, t: f64) {
-        let batch = self.batch;
-        let h = &batch.header;
-        let dt = h.dt_s;
+        let dt = self.batch.header.dt_s;
         #[allow(clippy::cast_possible_truncation)]
         let k32 = k as u32;
-        let gust = |r: &RunParams, t: f64| {
-            one_minus_cos(t - r.t_gust_s, r.hgust_m, r.amplitude_mps, h.airspeed_mps)
-        };
+        let nb = self.runs.len();
+        self.v.as_mut_slice()[..2 * nb].fill(T::zero());
+        let (t0, t1) = self.gust_span_s;
+        if !self.any_turb && (t + dt < t0 - dt || t > t1 + dt) {
+            // Before or after every gust of the block (a step's margin covers the rounding of
+            // `t - t_gust`): w[k] = w[k + 1] = 0 in every run.
+            self.v.as_mut_slice()[2 * nb..].fill(T::zero());
+        } else {
+            self.gust_samples(k32, t);
+        }
+        self.outputs_and_noise(k, k32);
+    }
+
+    /// The 1-cosine and turbulence samples w[k], w[k + 1] of every run.
+    #[inline(always)]
+    fn gust_samples(&mut self, k32: u32, t: f64) {
+        let batch = self.batch;
+        let dt = batch.header.dt_s;
         for (c, &ri) in self.runs.iter().enumerate() {
             let r = &batch.runs[ri];
-            let (mut w0, mut w1) = (gust(r, t), gust(r, t + dt));
+            let (tg, g) = &self.gusts[c];
+            let (mut w0, mut w1) = (g.at(t - tg), g.at(t + dt - tg));
             if r.turb_slot != NO_SLOT {
                 // x_k+1 = phi x_k + gamma g_k; w = sigma c x (the w_k+1 sample the FOH needs).
                 let f = &self.turb[r.turb_slot as usize];
@@ -424,9 +473,14 @@ impl<'a, T: Real> Block<'a, T> {
             }
             self.v[(c, 2)] = T::of(w0);
             self.v[(c, 3)] = T::of(w1);
-            self.v[(c, 0)] = T::zero();
-            self.v[(c, 1)] = T::zero();
         }
+    }
+
+    /// Outputs without command feedthrough, and the sensor noise on the measured outputs.
+    #[inline(always)]
+    fn outputs_and_noise(&mut self, k: usize, k32: u32) {
+        let batch = self.batch;
+        let h = &batch.header;
         match self.fast {
             Some(f) => {
                 mul(&mut self.y, &self.x, &f.c_t);
@@ -492,10 +546,10 @@ impl<'a, T: Real> Block<'a, T> {
         u32::try_from(bi).unwrap_or(NO_CASE)
     }
 
-    /// 3. Commands per column (mode mixing, detection excitation, rate and deflection limits);
-    /// 4. command feedthrough, WRBM peaks, divergence.
+    /// 3. Commands per run (mode mixing, detection excitation, rate and deflection limits), and
+    /// their feedthrough into the outputs (the first half of stage 4).
     #[inline(always)]
-    fn commands_and_peaks(&mut self, k: usize, t: f64) {
+    fn commands(&mut self, k: usize, t: f64) {
         let h = &self.batch.header;
         let (nc, dt) = (h.n_cases as usize, h.dt_s);
         for (c, &ri) in self.runs.iter().enumerate() {
@@ -519,9 +573,8 @@ impl<'a, T: Real> Block<'a, T> {
                 }
             } else {
                 // The square wave's phase counts steps from its first (the shader's k_exc).
-                let k_exc = first_step_at_or_after(r.exc_t_s, dt, h.n_steps);
                 #[allow(clippy::cast_possible_truncation)]
-                let e = r.excitation_at(k as u32, k_exc);
+                let e = r.excitation_at(k as u32, self.k_exc[c]);
                 u[0] += e;
             }
             for j in 0..2 {
@@ -546,6 +599,14 @@ impl<'a, T: Real> Block<'a, T> {
                 *yv += d0 * a + d1 * b;
             }
         }
+    }
+
+    /// 4. (after the feedthrough) divergence, WRBM peaks.
+    #[inline(always)]
+    fn peaks(&mut self, k: usize) {
+        let h = &self.batch.header;
+        let nc = h.n_cases as usize;
+        let nb = self.runs.len();
         // Divergence: an output not finite or beyond the bound (`!(|y| <= bound)`, NaN included).
         self.bad.fill(false);
         for yo in self.y.as_slice().chunks_exact(nb) {
