@@ -335,7 +335,10 @@ impl<T: Real> Structured<T> {
 pub struct CpuBackend {
     /// Worker threads (>= 1).
     pub threads: usize,
-    /// Runs per block (columns of the per-step matrix products).
+    /// Runs per block (rows of the per-step matrix products). 48 (the default) is a whole number of
+    /// the kernel's register tiles in both precisions and register files (24 or 48 f32 rows, 12 or
+    /// 24 f64 rows), so no product falls back to narrower tiles; with 32 a quarter of every
+    /// product ran through 8-row tiles at half the FMA rate.
     pub block: usize,
     /// Step constant-mass plants in a block-diagonal realisation (real Schur + Sylvester decoupling,
     /// `lti::bdschur`; the default): same input-output behaviour, about a quarter of the flops of
@@ -358,7 +361,7 @@ impl Default for CpuBackend {
     fn default() -> Self {
         Self {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-            block: 32,
+            block: 48,
             structured: true,
             flush: true,
         }
