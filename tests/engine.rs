@@ -10,7 +10,7 @@ mod common;
 use common::reference::{no_excitation, output_error_mmac_batch, peak, reference, run};
 use gustsweep::bundle::System;
 use gustsweep::engine::batch::{status, RunMode};
-use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec};
+use gustsweep::engine::{build_batch, CpuBackend, MassSpec, RunSpec, SimSettings};
 use gustsweep::lti::discretize::{foh_matrices, zoh_matrices};
 use gustsweep::lti::Mat;
 
@@ -183,6 +183,60 @@ fn a_destabilising_controller_is_flagged_and_the_batch_goes_on() {
     assert_eq!(out[1].status, status::OK);
     assert_eq!(out[2].status, status::OK);
     assert!(peak(&out[1]) > 100.0);
+}
+
+/// A block with nothing but open-loop runs and no MDFs steps only its WRBM output, with a bound
+/// standing in for the other outputs in the divergence check (`engine::cpu`, `Pruned`). The same run
+/// in a block beside a matched run (all outputs computed) must give the same bits: for a 1 m/s gust;
+/// for 1e5 m/s, where the bound fails and the block's outputs are computed in full; and with one
+/// output other than the WRBM scaled by 1e12, which passes 1e8 and flags the run diverged (a check
+/// on the WRBM alone would miss it). With and without the detection excitation, in both precisions.
+#[test]
+fn pruned_outputs_give_the_bits_of_the_full_outputs() {
+    let mut b = reference().clone();
+    for c in &mut b.cases {
+        c.mdf = None;
+    }
+    for exc_deg in [0.0, 1.0] {
+        let settings = SimSettings {
+            exc_u_ail_rad: f64::to_radians(exc_deg),
+            exc_t_s: 0.2,
+            ..no_excitation(2e-3, 1.5, 0.5)
+        };
+        for (amplitude_mps, scale, want) in [
+            (1.0, 1.0, status::OK),
+            (1e5, 1.0, status::OK),
+            (1.0, 1e12, status::DIVERGED),
+        ] {
+            let ol = RunSpec {
+                amplitude_mps,
+                ..run(8.0, 0.3, RunMode::OpenLoop)
+            };
+            let batch = |runs: &[RunSpec]| {
+                let mut batch = build_batch(&b, runs, &settings).unwrap();
+                let row = (batch.header.wrbm_row as usize + 1) % batch.header.n_y as usize;
+                for p in batch.plants.clone() {
+                    let at = (p.c + row as u32 * p.n_x) as usize;
+                    for v in &mut batch.data[at..at + p.n_x as usize] {
+                        *v *= scale;
+                    }
+                }
+                batch
+            };
+            let alone = batch(&[ol]);
+            let beside = batch(&[ol, run(8.0, 0.3, RunMode::Matched)]);
+            let cpu = CpuBackend::default();
+            let what = format!("{amplitude_mps} m/s, C row x {scale}, {exc_deg} deg");
+            let a = cpu.simulate::<f64>(&alone, &[]).unwrap().outputs;
+            let c = cpu.simulate::<f64>(&beside, &[]).unwrap().outputs;
+            assert_eq!(a[0], c[0], "f64, {what}");
+            assert_eq!(a[0].status, want, "f64, {what}");
+            let a = cpu.simulate::<f32>(&alone, &[]).unwrap().outputs;
+            let c = cpu.simulate::<f32>(&beside, &[]).unwrap().outputs;
+            assert_eq!(a[0], c[0], "f32, {what}");
+            assert_eq!(a[0].status, want, "f32, {what}");
+        }
+    }
 }
 
 /// Same bits for 1 and 2 threads (f64; blocks are fixed by the batch, not by the threads); f32 within

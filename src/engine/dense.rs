@@ -1,5 +1,7 @@
-//! The CPU backend's one dense kernel: `out = A X` or `out += A X` for the small, fixed matrices of a
-//! step (plant 76 x 76, outputs 8 x 76, MDF rows 1 x 30, ...) times a block of up to 32 state columns.
+//! The CPU backend's one dense kernel: `out = A X` or `out += A X`, used runs-contiguous: `A` is a
+//! block's signals (48 runs x n states, one row per run), `X` a transposed system matrix (plant
+//! `Phi^T` 76 x 76, `C^T` 76 x 8, an MDF's `C^T` 30 x 1, ...). So the vector lanes run along the
+//! runs, and every product, however few outputs its system has, runs at full SIMD width.
 //!
 //! Why not nalgebra's `gemm` (matrixmultiply): at these sizes it spent more time packing operands and
 //! allocating packing buffers than multiplying, and its tiny products (1 x 30 times 30 x 32:
@@ -7,15 +9,15 @@
 //! in place and keeps a tile of the result in registers sized to the register file: 24 x 4 f64 or
 //! 48 x 4 f32 with AVX-512 (32 registers), 12 x 4 or 24 x 4 with AVX2 + FMA (16 registers), chosen at
 //! run time; elsewhere it is plain code (on x86 CPUs without FMA, older than 2013, `mul_add` is a
-//! slow library call there). Each tile's panel of the matrix is multiplied with all the block's
-//! columns before the next, so it is read from L1 rather than L2.
+//! slow library call there). Each tile's rows of `A` are multiplied with all the columns of `X`
+//! before the next, so they are read from L1 rather than L2.
 //!
 //! Every result element is `fma(a[i][k-1], x[k-1], ... fma(a[i][0], x[0], 0))` in the order of k (for
-//! matrices of fewer than 4 rows: 8 interleaved partial sums of that form, added pairwise), then added
-//! to `out` when accumulating, whatever the tile it falls in: a column's result does not depend on which
-//! other columns share the block, so a run gives the same bits in any block (and so in any shard). FMA
-//! is exactly rounded and lanes are independent, so the vector width chosen at run time does not change
-//! the bits either.
+//! products of fewer than 4 columns: 8 interleaved partial sums of that form, added pairwise, unless
+//! a single chain is asked for, `gemm_*_chain_ld`), then added to `out` when accumulating, whatever
+//! the tile it falls in: a row's result does not depend on which other rows share the block, so a
+//! run gives the same bits in any block (and so in any shard). FMA is exactly rounded and lanes are
+//! independent, so the vector width chosen at run time does not change the bits either.
 //!
 //! Beside the products, two element-wise kernels compiled for the same targets: [`Tridiagonal`]
 //! segments (the 1 x 1 and 2 x 2 blocks of a block-diagonal system) and the flush of tiny states.
@@ -118,10 +120,11 @@ macro_rules! pair_tile {
 macro_rules! kernel {
     ($name:ident, $t:ty, $rmain:expr, $rpair:expr, $target:literal) => {
         /// `out (m x n) = a (m x k) * x (k x n)`, or `+=` when `acc`; column-major with the leading
-        /// dimensions of `d`, sizes checked by the caller.
+        /// dimensions of `d`, sizes checked by the caller. `chain`: every element a single fma
+        /// chain, also for fewer than 4 columns (no pairwise path).
         #[multiversion(targets($target))]
         #[allow(clippy::int_plus_one)]
-        fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool) {
+        fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool, chain: bool) {
             let Dims {
                 m,
                 n,
@@ -129,7 +132,17 @@ macro_rules! kernel {
                 ldo,
                 ..
             } = d;
-            if n < 4 {
+            if chain && n <= 2 {
+                // One or two columns as chains: tiles twice as tall keep 6 to 12 accumulators
+                // busy (a column of 4-wide tiles alone would be latency-bound).
+                let mut i0 = 0;
+                row_pass!($t, 2 * $rmain, d, a, x, out, i0, acc);
+                row_pass!($t, 8, d, a, x, out, i0, acc);
+                row_pass!($t, 4, d, a, x, out, i0, acc);
+                row_pass!($t, 1, d, a, x, out, i0, acc);
+                return;
+            }
+            if n < 4 && !chain {
                 // One, two or three result columns (an MDF's residual, a controller's commands):
                 // four-column tiles would waste most of their accumulators, so each column gets 8
                 // partial sums along k instead, vectorised along the rows.
@@ -225,7 +238,7 @@ pub struct Tridiagonal<T> {
 /// (the engine's stepping loop itself is built for the baseline x86-64, where `mul_add` is a library
 /// call and vectors are two lanes wide).
 macro_rules! elementwise {
-    ($tri:ident, $flush:ident, $t:ty) => {
+    ($tri:ident, $flush:ident, $flush_sum:ident, $t:ty) => {
         /// `out[seg] += T x[seg]` for every run and every segment of `segs`, in the runs-contiguous
         /// layout (state `i` of the `nb` runs at `i * nb..(i + 1) * nb` in `x` and `out`); each
         /// element `fma(up, x[i + 1], fma(lo, x[i - 1], dg x[i]))`, vectorised along the runs.
@@ -276,11 +289,28 @@ macro_rules! elementwise {
                 *d = if v.abs() < below { 0.0 } else { v };
             }
         }
+
+        /// [`$flush`] on runs-contiguous states (`nb` runs, state `i` at `i * nb..`), adding each
+        /// run's `sum_i |dst_i|` to `sums` (NaN and infinity carry through: a bound on the run's
+        /// outputs, `engine::cpu`'s pruned outputs).
+        #[multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+        pub fn $flush_sum(dst: &mut [$t], src: &[$t], below: $t, nb: usize, sums: &mut [$t]) {
+            if nb == 0 {
+                return;
+            }
+            for (dc, sc) in dst.chunks_exact_mut(nb).zip(src.chunks_exact(nb)) {
+                for ((d, &v), s) in dc.iter_mut().zip(sc).zip(sums.iter_mut()) {
+                    let f = if v.abs() < below { 0.0 } else { v };
+                    *d = f;
+                    *s += f.abs();
+                }
+            }
+        }
     };
 }
 
-elementwise!(tridiagonal_f64, flush_f64, f64);
-elementwise!(tridiagonal_f32, flush_f32, f32);
+elementwise!(tridiagonal_f64, flush_f64, flush_sum_f64, f64);
+elementwise!(tridiagonal_f32, flush_f32, flush_sum_f32, f32);
 
 /// Whether the AVX-512 tiles apply (checked once per process by the standard library's cache).
 fn wide() -> bool {
@@ -358,13 +388,23 @@ pub fn gemm_f64(out: &mut [f64], a: &[f64], x: &[f64], mkn: (usize, usize, usize
 /// [`gemm_f64`] on column-major operands with the leading dimensions of `d` (sub-blocks of larger
 /// matrices, e.g. a diagonal block's rows of a block of states).
 pub fn gemm_f64_ld(out: &mut [f64], a: &[f64], x: &[f64], d: Dims, acc: bool) {
+    gemm_f64_any(out, a, x, d, acc, false);
+}
+
+/// [`gemm_f64_ld`] with every element a single fma chain in the order of k, whatever the number
+/// of columns (for one column: the same bits as that column of a wider product).
+pub fn gemm_f64_chain_ld(out: &mut [f64], a: &[f64], x: &[f64], d: Dims, acc: bool) {
+    gemm_f64_any(out, a, x, d, acc, true);
+}
+
+fn gemm_f64_any(out: &mut [f64], a: &[f64], x: &[f64], d: Dims, acc: bool, chain: bool) {
     if trivial(out, a, x, d, acc) {
         return;
     }
     if wide() {
-        gemm_f64_avx512(out, a, x, d, acc);
+        gemm_f64_avx512(out, a, x, d, acc, chain);
     } else {
-        gemm_f64_avx2(out, a, x, d, acc);
+        gemm_f64_avx2(out, a, x, d, acc, chain);
     }
 }
 
@@ -375,13 +415,23 @@ pub fn gemm_f32(out: &mut [f32], a: &[f32], x: &[f32], mkn: (usize, usize, usize
 
 /// The f32 twin of [`gemm_f64_ld`].
 pub fn gemm_f32_ld(out: &mut [f32], a: &[f32], x: &[f32], d: Dims, acc: bool) {
+    gemm_f32_any(out, a, x, d, acc, false);
+}
+
+/// [`gemm_f32_ld`] with every element a single fma chain in the order of k, whatever the number
+/// of columns (for one column: the same bits as that column of a wider product).
+pub fn gemm_f32_chain_ld(out: &mut [f32], a: &[f32], x: &[f32], d: Dims, acc: bool) {
+    gemm_f32_any(out, a, x, d, acc, true);
+}
+
+fn gemm_f32_any(out: &mut [f32], a: &[f32], x: &[f32], d: Dims, acc: bool, chain: bool) {
     if trivial(out, a, x, d, acc) {
         return;
     }
     if wide() {
-        gemm_f32_avx512(out, a, x, d, acc);
+        gemm_f32_avx512(out, a, x, d, acc, chain);
     } else {
-        gemm_f32_avx2(out, a, x, d, acc);
+        gemm_f32_avx2(out, a, x, d, acc, chain);
     }
 }
 

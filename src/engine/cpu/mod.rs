@@ -44,11 +44,17 @@ pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
     fn gemm(out: &mut [Self], a: &[Self], x: &[Self], mkn: (usize, usize, usize), acc: bool);
     /// [`Real::gemm`] with leading dimensions (`engine::dense::Dims`).
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool);
+    /// [`Real::gemm_ld`] with every element one fma chain, also for fewer than 4 columns (a column
+    /// alone gives the bits it has in a wider product; `engine::dense::gemm_f64_chain_ld`).
+    fn gemm_chain_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool);
     /// The 1 x 1 and 2 x 2 diagonal blocks of a block-diagonal system, runs-contiguous with `nb`
     /// runs (`engine::dense::tridiagonal_f64`).
     fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]);
     /// `dst = src` with entries below `below` in magnitude set to zero (`engine::dense::flush_f64`).
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self);
+    /// [`Real::flush_into`] on `nb` runs-contiguous runs, adding each run's sum of `|dst|` to `sums`
+    /// (`engine::dense::flush_sum_f64`).
+    fn flush_sum_into(dst: &mut [Self], src: &[Self], below: Self, nb: usize, sums: &mut [Self]);
     /// State entries smaller in magnitude than this are set to zero after every update (and matrix
     /// entries when converted).
     ///
@@ -71,11 +77,17 @@ impl Real for f64 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f64_ld(out, a, x, d, acc);
     }
+    fn gemm_chain_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
+        super::dense::gemm_f64_chain_ld(out, a, x, d, acc);
+    }
     fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]) {
         super::dense::tridiagonal_f64(out, x, nb, segs);
     }
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
         super::dense::flush_f64(dst, src, below);
+    }
+    fn flush_sum_into(dst: &mut [Self], src: &[Self], below: Self, nb: usize, sums: &mut [Self]) {
+        super::dense::flush_sum_f64(dst, src, below, nb, sums);
     }
     fn of(v: f64) -> Self {
         if v.abs() < Self::FLUSH_BELOW {
@@ -97,11 +109,17 @@ impl Real for f32 {
     fn gemm_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
         super::dense::gemm_f32_ld(out, a, x, d, acc);
     }
+    fn gemm_chain_ld(out: &mut [Self], a: &[Self], x: &[Self], d: Dims, acc: bool) {
+        super::dense::gemm_f32_chain_ld(out, a, x, d, acc);
+    }
     fn tridiagonal(out: &mut [Self], x: &[Self], nb: usize, segs: &[Tridiagonal<Self>]) {
         super::dense::tridiagonal_f32(out, x, nb, segs);
     }
     fn flush_into(dst: &mut [Self], src: &[Self], below: Self) {
         super::dense::flush_f32(dst, src, below);
+    }
+    fn flush_sum_into(dst: &mut [Self], src: &[Self], below: Self, nb: usize, sums: &mut [Self]) {
+        super::dense::flush_sum_f32(dst, src, below, nb, sums);
     }
     #[allow(clippy::cast_possible_truncation)]
     fn of(v: f64) -> Self {

@@ -5,6 +5,7 @@
 //! `grid_weight` live in `crate::trajectory`), so the two read side by side.
 
 use super::{tip_mass_at, Prepared, Real, Routed, RunHistory, Structured, Sys};
+use crate::engine::dense::Dims;
 use crate::engine::batch::{
     first_step_at_or_after, mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT,
 };
@@ -93,6 +94,50 @@ impl<T: Real> SubState<T> {
     }
 }
 
+/// The WRBM output alone, for a block whose other outputs feed nothing (no controller in use, no
+/// MDFs, no sensor noise): they are then needed only for the divergence check, and a bound stands in
+/// for them there (`Block::peaks`). On the reference plant that is 76 of the 608 output products a
+/// run-step would do. Only the block-diagonal plant is pruned; its WRBM is computed as one fma chain
+/// per run, the bits it has as a column of the full output product.
+struct Pruned<T: Real> {
+    /// Column `wrbm` of `C_z^T` (n x 1) and of `D^T` (4 x 1).
+    c_t: DMatrix<T>,
+    d_t: DMatrix<T>,
+    /// The WRBM of every run (B x 1).
+    y_w: DMatrix<T>,
+    /// Largest |entry| of `C_z` and of `D` [output units per state, per input unit].
+    c_max: f64,
+    d_max: f64,
+    /// Per run: `sum_j |x_j|` of the current state (from the last state update).
+    x_abs: Vec<T>,
+}
+
+impl<T: Real> Pruned<T> {
+    fn new(f: &Structured<T>, wrbm: usize, nb: usize) -> Self {
+        let amax = |m: &DMatrix<T>| m.iter().fold(0.0f64, |a, v| a.max(v.f64().abs()));
+        Self {
+            c_t: f.c_t.columns(wrbm, 1).into_owned(),
+            d_t: f.d_t.columns(wrbm, 1).into_owned(),
+            y_w: DMatrix::zeros(nb, 1),
+            c_max: amax(&f.c_t),
+            d_max: amax(&f.d_t),
+            x_abs: vec![T::zero(); nb],
+        }
+    }
+
+    /// Whether every live run's outputs provably lie within `bound`: `|y_o| <= c_max sum|x| + d_max
+    /// sum|v|` (with a margin of 1e-3 for the rounding of the products and sums, whose relative error
+    /// is below 1e-5 in f32); NaN or infinity in a state or an input fails it.
+    fn all_within(&self, v: &DMatrix<T>, alive: &[bool], bound: f64) -> bool {
+        let nb = v.nrows();
+        (0..nb).filter(|&c| alive[c]).all(|c| {
+            let v_abs: f64 = (0..v.ncols()).map(|i| v[(c, i)].f64().abs()).sum();
+            let est = (self.c_max * self.x_abs[c].f64() + self.d_max * v_abs) * (1.0 + 1e-3);
+            est <= bound
+        })
+    }
+}
+
 /// Current plant matrices of a block (interpolated on the mass grid while a ramp is active),
 /// transposed as in `Sys`.
 struct PlantNow<T: Real> {
@@ -143,6 +188,8 @@ struct Block<'a, T: Real> {
     plant: PlantNow<T>,
     /// Block-diagonal plant of a constant-mass slot, when structured.
     fast: Option<&'a Structured<T>>,
+    /// The WRBM output alone, when the block needs no other ([`Pruned`]).
+    pruned: Option<Pruned<T>>,
     x: DMatrix<T>,
     xn: DMatrix<T>,
     y: DMatrix<T>,
@@ -353,7 +400,14 @@ impl<'a, T: Real> Block<'a, T> {
                 }
             })
             .collect();
+        let pruned = match fast {
+            Some(f) if !use_ctrl && !use_mdf && noise_std.is_none() => {
+                Some(Pruned::new(f, h.wrbm_row as usize, nb))
+            }
+            _ => None,
+        };
         Block {
+            pruned,
             noise_std,
             nz: vec![vec![0.0; ny]; nb],
             turb,
@@ -481,15 +535,16 @@ impl<'a, T: Real> Block<'a, T> {
     fn outputs_and_noise(&mut self, k: usize, k32: u32) {
         let batch = self.batch;
         let h = &batch.header;
-        match self.fast {
-            Some(f) => {
-                mul(&mut self.y, &self.x, &f.c_t);
-                mul_add(&mut self.y, &self.v, &f.d_t);
-            }
-            None => {
-                mul(&mut self.y, &self.x, &self.plant.c_t);
-                mul_add(&mut self.y, &self.v, &self.plant.d_t);
-            }
+        if let Some(p) = &mut self.pruned {
+            let (nb, nx) = self.x.shape();
+            let (x, v, y_w) = (self.x.as_slice(), self.v.as_slice(), p.y_w.as_mut_slice());
+            T::gemm_chain_ld(y_w, x, p.c_t.as_slice(), Dims::packed((nb, nx, 1)), false);
+            T::gemm_chain_ld(y_w, v, p.d_t.as_slice(), Dims::packed((nb, 4, 1)), true);
+            self.y
+                .column_mut(h.wrbm_row as usize)
+                .copy_from(&p.y_w.column(0));
+        } else {
+            self.full_outputs();
         }
         if let Some(std) = &self.noise_std {
             let (a, b) = (h.noise_a, h.noise_b);
@@ -509,6 +564,36 @@ impl<'a, T: Real> Block<'a, T> {
                     self.y[(c, j)] += T::of(r.noise_scale * sj * n);
                 }
             }
+        }
+    }
+
+    /// `y = C x + D v` in full (with u = 0 in v at this point of the step).
+    #[inline(always)]
+    fn full_outputs(&mut self) {
+        match self.fast {
+            Some(f) => {
+                mul(&mut self.y, &self.x, &f.c_t);
+                mul_add(&mut self.y, &self.v, &f.d_t);
+            }
+            None => {
+                mul(&mut self.y, &self.x, &self.plant.c_t);
+                mul_add(&mut self.y, &self.v, &self.plant.d_t);
+            }
+        }
+    }
+
+    /// The full outputs of this step after its commands, as an unpruned block computes them:
+    /// `C x + D v` with u = 0, then the command feedthrough (where the pruned bound fails: a
+    /// diverging or very large state).
+    #[cold]
+    fn recompute_full_outputs(&mut self) {
+        let nb = self.runs.len();
+        let u = self.v.as_slice()[..2 * nb].to_vec();
+        self.v.as_mut_slice()[..2 * nb].fill(T::zero());
+        self.full_outputs();
+        self.v.as_mut_slice()[..2 * nb].copy_from_slice(&u);
+        if !self.u_idle {
+            self.feedthrough();
         }
     }
 
@@ -590,7 +675,12 @@ impl<'a, T: Real> Block<'a, T> {
             self.v[(c, 0)] = T::of(u[0]);
             self.v[(c, 1)] = T::of(u[1]);
         }
-        // Signal by signal over the block's runs (contiguous slices: vectorised).
+        self.feedthrough();
+    }
+
+    /// `y += D_u u`, signal by signal over the block's runs (contiguous slices: vectorised).
+    #[inline(always)]
+    fn feedthrough(&mut self) {
         let nb = self.runs.len();
         let (u0, u1) = self.v.as_slice()[..2 * nb].split_at(nb);
         for (o, yo) in self.y.as_mut_slice().chunks_exact_mut(nb).enumerate() {
@@ -607,14 +697,24 @@ impl<'a, T: Real> Block<'a, T> {
         let h = &self.batch.header;
         let nc = h.n_cases as usize;
         let nb = self.runs.len();
+        let wrbm = h.wrbm_row as usize;
         // Divergence: an output not finite or beyond the bound (`!(|y| <= bound)`, NaN included).
+        // With pruned outputs, the WRBM is checked and the bound stands in for the others; if the
+        // bound does not hold, the block's outputs are computed in full and checked.
+        let rows = match &self.pruned {
+            Some(p) if p.all_within(&self.v, &self.alive, h.diverge_bound) => wrbm..wrbm + 1,
+            Some(_) => {
+                self.recompute_full_outputs();
+                0..h.n_y as usize
+            }
+            None => 0..h.n_y as usize,
+        };
         self.bad.fill(false);
-        for yo in self.y.as_slice().chunks_exact(nb) {
+        for yo in self.y.as_slice().chunks_exact(nb).take(rows.end).skip(rows.start) {
             for (bad, &yv) in self.bad.iter_mut().zip(yo) {
                 *bad |= !(yv.f64().abs() <= h.diverge_bound);
             }
         }
-        let wrbm = h.wrbm_row as usize;
         for (c, &ri) in self.runs.iter().enumerate() {
             if !self.alive[c] {
                 continue;
@@ -719,7 +819,21 @@ impl<'a, T: Real> Block<'a, T> {
                 mul_add(&mut self.xn, &self.v, &self.plant.g_t);
             }
         }
-        commit(&mut self.x, &mut self.xn, self.prep.flush);
+        match &mut self.pruned {
+            Some(p) => {
+                // The state update's flush also sums each run's |x| for the output bound.
+                let below = if self.prep.flush {
+                    T::FLUSH_BELOW
+                } else {
+                    T::zero()
+                };
+                p.x_abs.fill(T::zero());
+                let nb = self.x.nrows();
+                let (x, xn) = (self.x.as_mut_slice(), self.xn.as_slice());
+                T::flush_sum_into(x, xn, below, nb, &mut p.x_abs);
+            }
+            None => commit(&mut self.x, &mut self.xn, self.prep.flush),
+        }
         for (i, cs) in self.ctrl.iter_mut().enumerate() {
             let cr = &self.prep.ctrls[i];
             if k.is_multiple_of(cr.sys.every) {
@@ -730,6 +844,9 @@ impl<'a, T: Real> Block<'a, T> {
         for c in 0..self.runs.len() {
             if !self.alive[c] {
                 self.x.row_mut(c).fill(T::zero());
+                if let Some(p) = &mut self.pruned {
+                    p.x_abs[c] = T::zero();
+                }
                 for s in self.ctrl.iter_mut().chain(self.mdf.iter_mut()) {
                     s.x.row_mut(c).fill(T::zero());
                 }
