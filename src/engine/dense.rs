@@ -247,35 +247,46 @@ macro_rules! elementwise {
             if nb == 0 {
                 return;
             }
-            let col = |i: usize| &x[i * nb..][..nb];
-            for sg in segs {
-                let len = sg.dg.len();
-                for j in 0..len {
-                    let i = sg.start + j;
-                    let (x0, d) = (col(i), sg.dg[j]);
-                    let o = &mut out[i * nb..][..nb];
-                    if len == 1 {
-                        for (o, &x0) in o.iter_mut().zip(x0) {
-                            *o += d * x0;
-                        }
-                    } else if j == 0 {
-                        let up = sg.up[0];
-                        for ((o, &x0), &xn) in o.iter_mut().zip(x0).zip(col(i + 1)) {
-                            *o += up.mul_add(xn, d * x0);
-                        }
-                    } else if j == len - 1 {
-                        let lo = sg.lo[j];
-                        for ((o, &x0), &xp) in o.iter_mut().zip(x0).zip(col(i - 1)) {
-                            *o += lo.mul_add(xp, d * x0);
-                        }
-                    } else {
-                        let (lo, up) = (sg.lo[j], sg.up[j]);
-                        let inner = o.iter_mut().zip(x0).zip(col(i - 1)).zip(col(i + 1));
-                        for (((o, &x0), &xp), &xn) in inner {
-                            *o += up.mul_add(xn, lo.mul_add(xp, d * x0));
+            // The body for `$n` runs: the literal 48 (the default block: fixed-length loops,
+            // unrolled, no bounds checks) or any `nb`.
+            macro_rules! body {
+                ($n:expr) => {
+                    let col = |i: usize| &x[i * nb..][..$n];
+                    for sg in segs {
+                        let len = sg.dg.len();
+                        for j in 0..len {
+                            let i = sg.start + j;
+                            let (x0, d) = (col(i), sg.dg[j]);
+                            let o = &mut out[i * nb..][..$n];
+                            if len == 1 {
+                                for r in 0..$n {
+                                    o[r] += d * x0[r];
+                                }
+                            } else if j == 0 {
+                                let (up, xn) = (sg.up[0], col(i + 1));
+                                for r in 0..$n {
+                                    o[r] += up.mul_add(xn[r], d * x0[r]);
+                                }
+                            } else if j == len - 1 {
+                                let (lo, xp) = (sg.lo[j], col(i - 1));
+                                for r in 0..$n {
+                                    o[r] += lo.mul_add(xp[r], d * x0[r]);
+                                }
+                            } else {
+                                let (lo, up) = (sg.lo[j], sg.up[j]);
+                                let (xp, xn) = (col(i - 1), col(i + 1));
+                                for r in 0..$n {
+                                    o[r] += up.mul_add(xn[r], lo.mul_add(xp[r], d * x0[r]));
+                                }
+                            }
                         }
                     }
-                }
+                };
+            }
+            if nb == 48 {
+                body!(48);
+            } else {
+                body!(nb);
             }
         }
 
@@ -298,11 +309,42 @@ macro_rules! elementwise {
             if nb == 0 {
                 return;
             }
-            for (dc, sc) in dst.chunks_exact_mut(nb).zip(src.chunks_exact(nb)) {
-                for ((d, &v), s) in dc.iter_mut().zip(sc).zip(sums.iter_mut()) {
+            // 48 (then 8) runs at a time across all states, their sums held in registers: six
+            // vector accumulators hide the add latency, and the sums are not loaded and stored at
+            // every state.
+            let nx = src.len() / nb;
+            let mut r0 = 0;
+            macro_rules! runs_of {
+                ($l:expr) => {
+                    while r0 + $l <= nb {
+                        let mut acc = [0.0 as $t; $l];
+                        for j in 0..nx {
+                            let sv: &[$t; $l] =
+                                src[j * nb + r0..][..$l].try_into().expect("runs");
+                            let dv: &mut [$t; $l] =
+                                (&mut dst[j * nb + r0..][..$l]).try_into().expect("runs");
+                            for i in 0..$l {
+                                let v = sv[i];
+                                let f = if v.abs() < below { 0.0 } else { v };
+                                dv[i] = f;
+                                acc[i] += f.abs();
+                            }
+                        }
+                        for (s, a) in sums[r0..r0 + $l].iter_mut().zip(acc) {
+                            *s += a;
+                        }
+                        r0 += $l;
+                    }
+                };
+            }
+            runs_of!(48);
+            runs_of!(8);
+            for r in r0..nb {
+                for j in 0..nx {
+                    let v = src[j * nb + r];
                     let f = if v.abs() < below { 0.0 } else { v };
-                    *d = f;
-                    *s += f.abs();
+                    dst[j * nb + r] = f;
+                    sums[r] += f.abs();
                 }
             }
         }

@@ -30,7 +30,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 mod step;
 
-use step::{mul, step_block, BlockResult};
+use step::{step_block, BlockResult};
 
 /// Floating-point type the CPU backend steps in.
 pub trait Real: nalgebra::RealField + Copy + Send + Sync + 'static {
@@ -322,10 +322,22 @@ impl<T: Real> Structured<T> {
     }
 
     /// `xn = x Phi_z^T + v G_z^T` (runs-contiguous, B x n) block by block (each state: `G_z v` plus
-    /// the block row's products).
-    fn advance(&self, xn: &mut DMatrix<T>, x: &DMatrix<T>, v: &DMatrix<T>) {
-        mul(xn, v, &self.g_t);
+    /// the block row's products). The inputs before `first_input` are zero in every run and left
+    /// out of `G_z v`: each element's fma chain then starts at `first_input` from the +0 that the
+    /// zero terms would have left, so the bits are the same.
+    fn advance(&self, xn: &mut DMatrix<T>, x: &DMatrix<T>, v: &DMatrix<T>, first_input: usize) {
         let nb = x.nrows();
+        let (nu, nx) = self.g_t.shape();
+        let d = Dims {
+            m: nb,
+            k: nu - first_input,
+            n: nx,
+            lda: nb,
+            ldx: nu,
+            ldo: nb,
+        };
+        let (v, g_t) = (&v.as_slice()[first_input * nb..], &self.g_t.as_slice()[first_input..]);
+        T::gemm_ld(xn.as_mut_slice(), v, g_t, d, false);
         for (r, a_t) in &self.blocks_t {
             let k = a_t.nrows();
             let d = Dims {

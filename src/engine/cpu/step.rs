@@ -84,7 +84,7 @@ impl<T: Real> SubState<T> {
     #[inline(always)]
     fn advance(&mut self, s: &Routed<T>, flush: bool) {
         match &s.fast {
-            Some(f) => f.advance(&mut self.xn, &self.x, &self.inp),
+            Some(f) => f.advance(&mut self.xn, &self.x, &self.inp, 0),
             None => {
                 mul(&mut self.xn, &self.x, &s.sys.a_t);
                 mul_add(&mut self.xn, &self.inp, &s.sys.b_t);
@@ -125,16 +125,27 @@ impl<T: Real> Pruned<T> {
         }
     }
 
-    /// Whether every live run's outputs provably lie within `bound`: `|y_o| <= c_max sum|x| + d_max
-    /// sum|v|` (with a margin of 1e-3 for the rounding of the products and sums, whose relative error
-    /// is below 1e-5 in f32); NaN or infinity in a state or an input fails it.
-    fn all_within(&self, v: &DMatrix<T>, alive: &[bool], bound: f64) -> bool {
-        let nb = v.nrows();
-        (0..nb).filter(|&c| alive[c]).all(|c| {
-            let v_abs: f64 = (0..v.ncols()).map(|i| v[(c, i)].f64().abs()).sum();
-            let est = (self.c_max * self.x_abs[c].f64() + self.d_max * v_abs) * (1.0 + 1e-3);
-            est <= bound
-        })
+    /// Whether every run's outputs provably lie within `bound`: `|y_o| <= c_max sum|x| + d_max
+    /// sum|v|`, taken at the block's largest `sum|x|` and `sum|v|` (with a margin of 1e-3 for the
+    /// rounding of the products and sums, whose relative error is below 1e-5 in f32). NaN or
+    /// infinity in a state or an input fails it (through the totals; a diverged run's state is
+    /// zero).
+    #[inline(always)]
+    fn all_within(&self, v: &DMatrix<T>, bound: f64) -> bool {
+        let (mut x_max, mut total) = (T::zero(), T::zero());
+        for &a in &self.x_abs {
+            x_max = if a > x_max { a } else { x_max };
+            total += a;
+        }
+        let mut v_max = T::zero();
+        for &e in v.as_slice() {
+            let a = e.abs();
+            v_max = if a > v_max { a } else { v_max };
+            total += a;
+        }
+        let n_v = v.ncols() as f64;
+        let est = (self.c_max * x_max.f64() + self.d_max * n_v * v_max.f64()) * (1.0 + 1e-3);
+        total.f64().is_finite() && est <= bound
     }
 }
 
@@ -702,7 +713,7 @@ impl<'a, T: Real> Block<'a, T> {
         // With pruned outputs, the WRBM is checked and the bound stands in for the others; if the
         // bound does not hold, the block's outputs are computed in full and checked.
         let rows = match &self.pruned {
-            Some(p) if p.all_within(&self.v, &self.alive, h.diverge_bound) => wrbm..wrbm + 1,
+            Some(p) if p.all_within(&self.v, h.diverge_bound) => wrbm..wrbm + 1,
             Some(_) => {
                 self.recompute_full_outputs();
                 0..h.n_y as usize
@@ -813,7 +824,8 @@ impl<'a, T: Real> Block<'a, T> {
     #[inline(always)]
     fn advance(&mut self, k: usize) {
         match self.fast {
-            Some(f) => f.advance(&mut self.xn, &self.x, &self.v),
+            // Without commands, u_ail and u_rud are zero in every run: G_z v from w alone.
+            Some(f) => f.advance(&mut self.xn, &self.x, &self.v, if self.u_idle { 2 } else { 0 }),
             None => {
                 mul(&mut self.xn, &self.x, &self.plant.phi_t);
                 mul_add(&mut self.xn, &self.v, &self.plant.g_t);
