@@ -132,21 +132,36 @@ impl<T: Real> Pruned<T> {
     /// zero).
     #[inline(always)]
     fn all_within(&self, v: &DMatrix<T>, bound: f64) -> bool {
-        let (mut x_max, mut total) = (T::zero(), T::zero());
-        for &a in &self.x_abs {
-            x_max = if a > x_max { a } else { x_max };
-            total += a;
-        }
-        let mut v_max = T::zero();
-        for &e in v.as_slice() {
-            let a = e.abs();
-            v_max = if a > v_max { a } else { v_max };
-            total += a;
-        }
+        let (x_max, x_finite) = max_abs(&self.x_abs);
+        let (v_max, v_finite) = max_abs(v.as_slice());
+        #[allow(clippy::cast_precision_loss)]
         let n_v = v.ncols() as f64;
         let est = (self.c_max * x_max.f64() + self.d_max * n_v * v_max.f64()) * (1.0 + 1e-3);
-        total.f64().is_finite() && est <= bound
+        x_finite && v_finite && est <= bound
     }
+}
+
+/// The largest |entry| of `xs`, and whether all are finite; eight independent lanes, so that it
+/// vectorises (a single running maximum or sum is one long dependency chain).
+#[inline(always)]
+fn max_abs<T: Real>(xs: &[T]) -> (T, bool) {
+    let (mut m, mut ok) = ([T::zero(); 8], [true; 8]);
+    let big = T::max_value().unwrap_or_else(T::zero);
+    let mut chunks = xs.chunks_exact(8);
+    for ch in &mut chunks {
+        for l in 0..8 {
+            let a = ch[l].abs();
+            m[l] = if a > m[l] { a } else { m[l] };
+            ok[l] &= a <= big;
+        }
+    }
+    for (l, &e) in chunks.remainder().iter().enumerate() {
+        let a = e.abs();
+        m[l] = if a > m[l] { a } else { m[l] };
+        ok[l] &= a <= big;
+    }
+    let mx = m.iter().fold(T::zero(), |a, &b| if b > a { b } else { a });
+    (mx, ok.iter().all(|&o| o))
 }
 
 /// Current plant matrices of a block (interpolated on the mass grid while a ramp is active),
@@ -222,6 +237,8 @@ struct Block<'a, T: Real> {
     alive: Vec<bool>,
     /// Scratch per run: an output diverged at this step.
     bad: Vec<bool>,
+    /// Some run of the block has diverged (`alive` false somewhere).
+    any_dead: bool,
     /// Per run: its gust's start [s] and the gust.
     gusts: Vec<(f64, OneMinusCos)>,
     /// Earliest gust start and latest gust end of the block [s]; outside (by a step's margin) every
@@ -448,6 +465,7 @@ impl<'a, T: Real> Block<'a, T> {
             out,
             alive: vec![true; nb],
             bad: vec![false; nb],
+            any_dead: false,
             gusts,
             gust_span_s,
             any_turb: runs.iter().any(|&r| batch.runs[r].turb_slot != NO_SLOT),
@@ -733,6 +751,7 @@ impl<'a, T: Real> Block<'a, T> {
             let r = &self.batch.runs[ri];
             if self.bad[c] {
                 self.alive[c] = false;
+                self.any_dead = true;
                 self.out[c].status = status::DIVERGED;
                 continue;
             }
@@ -852,6 +871,9 @@ impl<'a, T: Real> Block<'a, T> {
                 gather(&mut cs.inp, &self.y, &cr.inputs);
                 cs.advance(cr, self.prep.flush);
             }
+        }
+        if !self.any_dead {
+            return;
         }
         for c in 0..self.runs.len() {
             if !self.alive[c] {
