@@ -125,13 +125,7 @@ macro_rules! kernel {
         #[multiversion(targets($target))]
         #[allow(clippy::int_plus_one)]
         fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool, chain: bool) {
-            let Dims {
-                m,
-                n,
-                ldx,
-                ldo,
-                ..
-            } = d;
+            let Dims { m, n, ldx, ldo, .. } = d;
             if chain && n <= 2 {
                 // One or two columns as chains: tiles twice as tall keep 6 to 12 accumulators
                 // busy (a column of 4-wide tiles alone would be latency-bound).
@@ -319,8 +313,7 @@ macro_rules! elementwise {
                     while r0 + $l <= nb {
                         let mut acc = [0.0 as $t; $l];
                         for j in 0..nx {
-                            let sv: &[$t; $l] =
-                                src[j * nb + r0..][..$l].try_into().expect("runs");
+                            let sv: &[$t; $l] = src[j * nb + r0..][..$l].try_into().expect("runs");
                             let dv: &mut [$t; $l] =
                                 (&mut dst[j * nb + r0..][..$l]).try_into().expect("runs");
                             for i in 0..$l {
@@ -498,6 +491,9 @@ mod tests {
             (1, 10, 1),
             (2, 8, 7),
             (29, 13, 9),
+            (48, 30, 1),
+            (48, 76, 2),
+            (7, 8, 3),
             (3, 0, 4),
             (0, 5, 4),
         ];
@@ -539,6 +535,23 @@ mod tests {
             assert!(
                 (&out32.map(f64::from) - &want).amax() <= 1e-4,
                 "{m}x{k}x{n} f32"
+            );
+            // The single-chain variant, accumulating, in both precisions.
+            let d = Dims::packed((m, k, n));
+            let mut out = o0.clone();
+            gemm_f64_chain_ld(out.as_mut_slice(), a.as_slice(), x.as_slice(), d, true);
+            assert!((&out - (&o0 + &want)).amax() <= 1e-13, "{m}x{k}x{n} chain");
+            let mut out32 = o0.map(|v| v as f32);
+            gemm_f32_chain_ld(
+                out32.as_mut_slice(),
+                a32.as_slice(),
+                x32.as_slice(),
+                d,
+                true,
+            );
+            assert!(
+                (&out32.map(f64::from) - (&o0 + &want)).amax() <= 1e-4,
+                "{m}x{k}x{n} chain f32"
             );
         }
     }
@@ -611,11 +624,19 @@ mod tests {
                 .collect(),
         };
         let segs = [seg(0, 5), seg(5, 1)];
-        let x = DMatrix::<f64>::from_fn(nx, 6, |_, _| rng.uniform());
-        let o0 = DMatrix::<f64>::from_fn(nx, 6, |_, _| rng.uniform());
-        let mut out = o0.clone();
-        tridiagonal_f64(out.as_mut_slice(), x.as_slice(), nx, &segs);
-        assert!((&out - (&o0 + &full * &x)).amax() <= 1e-15);
+        // Runs-contiguous: one row per run (6 runs, then the 48 of the fixed-length body).
+        for nb in [48, 6] {
+            let x = DMatrix::<f64>::from_fn(nb, nx, |_, _| rng.uniform());
+            let o0 = DMatrix::<f64>::from_fn(nb, nx, |_, _| rng.uniform());
+            let mut out = o0.clone();
+            tridiagonal_f64(out.as_mut_slice(), x.as_slice(), nb, &segs);
+            assert!(
+                (&out - (&o0 + &x * full.transpose())).amax() <= 1e-15,
+                "{nb} runs"
+            );
+        }
+        let x = DMatrix::<f64>::from_fn(6, nx, |_, _| rng.uniform());
+        let o0 = DMatrix::<f64>::from_fn(6, nx, |_, _| rng.uniform());
         let (x32, o32) = (x.map(|v| v as f32), o0.map(|v| v as f32));
         let segs32: Vec<Tridiagonal<f32>> = segs
             .iter()
@@ -627,39 +648,65 @@ mod tests {
             })
             .collect();
         let mut out32 = o32.clone();
-        tridiagonal_f32(out32.as_mut_slice(), x32.as_slice(), nx, &segs32);
-        assert!((out32.map(f64::from) - (&o0 + &full * &x)).amax() <= 1e-5);
+        tridiagonal_f32(out32.as_mut_slice(), x32.as_slice(), 6, &segs32);
+        assert!((out32.map(f64::from) - (&o0 + &x * full.transpose())).amax() <= 1e-5);
         // No states: nothing to do, no panic.
         tridiagonal_f64(&mut [], &[], 0, &[]);
     }
 
-    /// A column's result is the same to the bit whichever columns share its block (the property that
-    /// makes shards of a sweep bit-identical to the whole sweep).
+    /// A row's (a run's) result is the same to the bit whichever rows share its block (the property
+    /// that makes shards of a sweep bit-identical to the whole sweep), on the main path (76 columns)
+    /// and the pairwise one (1 and 2 columns); and a column computed alone as a chain
+    /// (`gemm_f64_chain_ld`) has the bits it has in a product of 8 columns.
     #[test]
-    fn a_column_does_not_depend_on_its_neighbours() {
+    fn a_row_does_not_depend_on_its_neighbours() {
         let mut rng = SplitMix(11);
-        let (m, k) = (76, 80);
+        let (m, k) = (7, 80);
         let a = DMatrix::<f64>::from_fn(m, k, |_, _| rng.uniform());
-        let x = DMatrix::<f64>::from_fn(k, 7, |_, _| rng.uniform());
-        let mut whole = DMatrix::<f64>::zeros(m, 7);
-        gemm_f64(
-            whole.as_mut_slice(),
-            a.as_slice(),
-            x.as_slice(),
-            (m, k, 7),
-            false,
-        );
-        for c in 0..7 {
-            let xc = x.column(c).into_owned();
-            let mut one = DMatrix::<f64>::zeros(m, 1);
+        for n in [76, 2, 1] {
+            let x = DMatrix::<f64>::from_fn(k, n, |_, _| rng.uniform());
+            let mut whole = DMatrix::<f64>::zeros(m, n);
             gemm_f64(
-                one.as_mut_slice(),
+                whole.as_mut_slice(),
                 a.as_slice(),
-                xc.as_slice(),
-                (m, k, 1),
+                x.as_slice(),
+                (m, k, n),
                 false,
             );
-            assert_eq!(one.as_slice(), whole.column(c).as_slice(), "column {c}");
+            for r in 0..m {
+                let ar = a.row(r).into_owned();
+                let mut one = DMatrix::<f64>::zeros(1, n);
+                gemm_f64(
+                    one.as_mut_slice(),
+                    ar.as_slice(),
+                    x.as_slice(),
+                    (1, k, n),
+                    false,
+                );
+                assert_eq!(one.row(0), whole.row(r), "row {r}, {n} columns");
+            }
+        }
+        let a = DMatrix::<f64>::from_fn(48, k, |_, _| rng.uniform());
+        let x = DMatrix::<f64>::from_fn(k, 8, |_, _| rng.uniform());
+        let mut wide = DMatrix::<f64>::zeros(48, 8);
+        gemm_f64(
+            wide.as_mut_slice(),
+            a.as_slice(),
+            x.as_slice(),
+            (48, k, 8),
+            false,
+        );
+        for j in [0, 5] {
+            let mut col = DMatrix::<f64>::zeros(48, 1);
+            let d = Dims::packed((48, k, 1));
+            gemm_f64_chain_ld(
+                col.as_mut_slice(),
+                a.as_slice(),
+                &x.as_slice()[j * k..],
+                d,
+                false,
+            );
+            assert_eq!(col.column(0), wide.column(j), "chain column {j}");
         }
     }
 }

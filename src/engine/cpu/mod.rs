@@ -336,7 +336,10 @@ impl<T: Real> Structured<T> {
             ldx: nu,
             ldo: nb,
         };
-        let (v, g_t) = (&v.as_slice()[first_input * nb..], &self.g_t.as_slice()[first_input..]);
+        let (v, g_t) = (
+            &v.as_slice()[first_input * nb..],
+            &self.g_t.as_slice()[first_input..],
+        );
         T::gemm_ld(xn.as_mut_slice(), v, g_t, d, false);
         for (r, a_t) in &self.blocks_t {
             let k = a_t.nrows();

@@ -5,10 +5,10 @@
 //! `grid_weight` live in `crate::trajectory`), so the two read side by side.
 
 use super::{tip_mass_at, Prepared, Real, Routed, RunHistory, Structured, Sys};
-use crate::engine::dense::Dims;
 use crate::engine::batch::{
     first_step_at_or_after, mode, status, Batch, RunOutput, RunParams, NO_CASE, NO_SLOT,
 };
+use crate::engine::dense::Dims;
 use crate::engine::evaluator::{Detector, Evaluator, Switching};
 use crate::engine::noise::{gauss, STREAM_SENSOR, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
 use crate::gust::OneMinusCos;
@@ -409,9 +409,11 @@ impl<'a, T: Real> Block<'a, T> {
                 (r.t_gust_s, g)
             })
             .collect();
-        let gust_span_s = gusts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (t0, g)| {
-            (a.min(*t0), b.max(t0 + g.duration_s))
-        });
+        let gust_span_s = gusts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (t0, g)| {
+                (a.min(*t0), b.max(t0 + g.duration_s))
+            });
         // Turbulence starts in its stationary distribution: x0 = p0 g.
         let tx = runs
             .iter()
@@ -739,7 +741,13 @@ impl<'a, T: Real> Block<'a, T> {
             None => 0..h.n_y as usize,
         };
         self.bad.fill(false);
-        for yo in self.y.as_slice().chunks_exact(nb).take(rows.end).skip(rows.start) {
+        for yo in self
+            .y
+            .as_slice()
+            .chunks_exact(nb)
+            .take(rows.end)
+            .skip(rows.start)
+        {
             for (bad, &yv) in self.bad.iter_mut().zip(yo) {
                 *bad |= !(yv.f64().abs() <= h.diverge_bound);
             }
@@ -844,7 +852,12 @@ impl<'a, T: Real> Block<'a, T> {
     fn advance(&mut self, k: usize) {
         match self.fast {
             // Without commands, u_ail and u_rud are zero in every run: G_z v from w alone.
-            Some(f) => f.advance(&mut self.xn, &self.x, &self.v, if self.u_idle { 2 } else { 0 }),
+            Some(f) => f.advance(
+                &mut self.xn,
+                &self.x,
+                &self.v,
+                if self.u_idle { 2 } else { 0 },
+            ),
             None => {
                 mul(&mut self.xn, &self.x, &self.plant.phi_t);
                 mul_add(&mut self.xn, &self.v, &self.plant.g_t);
