@@ -662,8 +662,8 @@ impl<'a, T: Real> Block<'a, T> {
         u32::try_from(bi).unwrap_or(NO_CASE)
     }
 
-    /// 3. Commands per run (mode mixing, detection excitation, rate and deflection limits), and
-    /// their feedthrough into the outputs (the first half of stage 4).
+    /// Stage 3, commands per run (mode mixing, detection excitation, rate and deflection limits),
+    /// and their feedthrough into the outputs (the first half of stage 4).
     #[inline(always)]
     fn commands(&mut self, k: usize, t: f64) {
         let h = &self.batch.header;
@@ -729,7 +729,7 @@ impl<'a, T: Real> Block<'a, T> {
         let nc = h.n_cases as usize;
         let nb = self.runs.len();
         let wrbm = h.wrbm_row as usize;
-        // Divergence: an output not finite or beyond the bound (`!(|y| <= bound)`, NaN included).
+        // Divergence: an output not finite or beyond the bound.
         // With pruned outputs, the WRBM is checked and the bound stands in for the others; if the
         // bound does not hold, the block's outputs are computed in full and checked.
         let rows = match &self.pruned {
@@ -749,7 +749,8 @@ impl<'a, T: Real> Block<'a, T> {
             .skip(rows.start)
         {
             for (bad, &yv) in self.bad.iter_mut().zip(yo) {
-                *bad |= !(yv.f64().abs() <= h.diverge_bound);
+                let a = yv.f64().abs();
+                *bad |= !a.is_finite() || a > h.diverge_bound;
             }
         }
         for (c, &ri) in self.runs.iter().enumerate() {
