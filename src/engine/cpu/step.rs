@@ -227,7 +227,7 @@ struct Block<'a, T: Real> {
     use_mdf: bool,
     ctrl: Vec<SubState<T>>,
     mdf: Vec<SubState<T>>,
-    // Per-column scalar state (f64 for the evaluator and switching: a few flops per column).
+    // Per-run scalar state (f64 for the evaluator and switching: a few flops per run).
     evaluator: Evaluator,
     switching: Switching,
     r_now: Vec<Vec<f64>>,
@@ -254,13 +254,13 @@ struct Block<'a, T: Real> {
     hist: Vec<(usize, RunHistory)>,
     /// Sensor-noise standard deviation of every plant output, when the batch has noise.
     noise_std: Option<Vec<f64>>,
-    /// Band-limited noise state per column and output (unit variance).
+    /// Band-limited noise state per run and output (unit variance).
     nz: Vec<Vec<f64>>,
     /// The batch's turbulence filters (`BatchHeader::turb`), read once.
     turb: Vec<DiscreteTurbulence>,
-    /// Turbulence filter state per column (unit intensity).
+    /// Turbulence filter state per run (unit intensity).
     tx: Vec<[f64; 3]>,
-    /// Sums of d and d^2, d = load - load at the gust start, from the gust start on, per column.
+    /// Sums of d and d^2, d = load - load at the gust start, from the gust start on, per run.
     sum1: Vec<f64>,
     sumsq: Vec<f64>,
 }
@@ -316,7 +316,7 @@ fn step_block_any<T: Real>(
     b.finish()
 }
 
-// The per-column loops index several parallel per-run arrays at once; ranges read clearer there.
+// The per-run loops index several parallel per-run arrays at once; ranges read clearer there.
 #[allow(clippy::needless_range_loop)]
 impl<'a, T: Real> Block<'a, T> {
     /// Zero states, the plant of the block's first slot, the detection state at the initial case.
@@ -640,7 +640,7 @@ impl<'a, T: Real> Block<'a, T> {
         }
     }
 
-    /// Adds `w` times the command of controller `case` in column `c` to `u`.
+    /// Adds `w` times the command of controller `case` in run `c` to `u`.
     #[inline(always)]
     fn ctrl_command(&self, u: &mut [f64; 2], case: usize, w: f64, c: usize) {
         let cr = &self.prep.ctrls[case];
@@ -649,7 +649,7 @@ impl<'a, T: Real> Block<'a, T> {
         }
     }
 
-    /// The case with the largest switching index `s_i` in column `c` (the first on ties).
+    /// The case with the largest switching index `s_i` in run `c` (the first on ties).
     #[inline(always)]
     fn dominant_case(&self, c: usize) -> u32 {
         let nc = self.batch.header.n_cases as usize;
@@ -825,7 +825,7 @@ impl<'a, T: Real> Block<'a, T> {
         }
     }
 
-    /// Histories of the recorded columns.
+    /// Histories of the recorded runs.
     #[inline(always)]
     fn record_histories(&mut self, t: f64, m_now: f64) {
         let nc = self.batch.header.n_cases as usize;
@@ -848,7 +848,7 @@ impl<'a, T: Real> Block<'a, T> {
         }
     }
 
-    /// 6. State updates; a diverged column is zeroed so it stays finite.
+    /// 6. State updates; a diverged run is zeroed so it stays finite.
     #[inline(always)]
     fn advance(&mut self, k: usize) {
         match self.fast {
