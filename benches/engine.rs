@@ -89,9 +89,8 @@ fn engine(c: &mut Criterion) {
         for threads in [1usize, 2] {
             let cpu = CpuBackend {
                 threads,
-                block: 32,
                 structured,
-                flush: true,
+                ..CpuBackend::default()
             };
             g.bench_with_input(
                 BenchmarkId::new(format!("{path}_f64"), threads),
@@ -109,9 +108,9 @@ fn engine(c: &mut Criterion) {
 }
 
 /// Subnormals (issue 11): the 300 g plant, open loop, 256 runs x 5,001 steps (10 s), gust at 0 s
-/// (fast states decay into the subnormal range for most of the run) and at 8 s (they have not yet),
-/// f64 with and without the flush of tiny states, and f32. Scenario-steps per second should not
-/// depend on where the gust sits.
+/// (fast states decay into the subnormal range for most of the run) and at 8 s, 80 % of the run
+/// (they have not yet), f64 with and without the flush of tiny states, and f32. Scenario-steps per
+/// second should not depend on where the gust sits.
 fn subnormal(c: &mut Criterion) {
     let b = gustsweep::synth::reference_bundle().expect("reference bundle");
     let (n_runs, n_steps) = if light() { (64, 2001) } else { (256, 5001) };
@@ -119,7 +118,9 @@ fn subnormal(c: &mut Criterion) {
     let mut g = c.benchmark_group("subnormal");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(if light() { 3 } else { 15 }));
-    for t_gust in [0.0, 8.0] {
+    let duration_s = dt * (n_steps - 1) as f64;
+    // The late gust at 80 % of the run: 8 s of 10 s (in the light run, 1.6 s of 4 s).
+    for t_gust in [0.0, 0.8 * duration_s] {
         let runs: Vec<RunSpec> = (0..n_runs)
             .map(|i| RunSpec {
                 hgust_m: 4.0 + 16.0 * i as f64 / (n_runs - 1) as f64,
@@ -131,7 +132,7 @@ fn subnormal(c: &mut Criterion) {
             .collect();
         let sim = SimSettings {
             dt_s: dt,
-            duration_s: dt * (n_steps - 1) as f64,
+            duration_s,
             t_gust_s: t_gust,
             exc_u_ail_rad: 0.0,
             exc_t_s: 0.0,
@@ -227,25 +228,26 @@ fn engine_gpu(_: &mut Criterion) {
     eprintln!("engine_gpu skipped: built without feature `gpu`");
 }
 
-/// The GEMM of the step's shape: (n x n) times (n x 32), n = the plant's state count, f64 and f32,
-/// nalgebra's (matrixmultiply) and the engine's own kernel (`engine::dense`).
+/// The GEMM of the dense step's shape, runs-contiguous: the block's states (48 x n) times `Phi^T`
+/// (n x n), n = the plant's state count, f64 and f32, nalgebra's (matrixmultiply) and the engine's
+/// own kernel (`engine::dense`).
 fn gemm(c: &mut Criterion) {
     let n = 76;
-    let cols = 32;
+    let runs = CpuBackend::default().block;
     let mut g = c.benchmark_group("gemm_step_shape");
-    g.throughput(Throughput::Elements((2 * n * n * cols) as u64));
+    g.throughput(Throughput::Elements((2 * n * n * runs) as u64));
     g.sample_size(if light() { 10 } else { 50 });
-    let a = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01);
-    let x = DMatrix::<f64>::from_fn(n, cols, |i, j| ((i + j) % 5) as f64 * 0.1);
-    let mut y = DMatrix::<f64>::zeros(n, cols);
+    let a = DMatrix::<f64>::from_fn(runs, n, |i, j| ((i + j) % 5) as f64 * 0.1);
+    let x = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01);
+    let mut y = DMatrix::<f64>::zeros(runs, n);
     g.bench_function("nalgebra_f64", |bch| bch.iter(|| y.gemm(1.0, &a, &x, 0.0)));
-    let mkn = (n, n, cols);
+    let mkn = (runs, n, n);
     g.bench_function("engine_f64", |bch| {
         bch.iter(|| dense::gemm_f64(y.as_mut_slice(), a.as_slice(), x.as_slice(), mkn, false))
     });
     let a32 = a.map(|v| v as f32);
     let x32 = x.map(|v| v as f32);
-    let mut y32 = DMatrix::<f32>::zeros(n, cols);
+    let mut y32 = DMatrix::<f32>::zeros(runs, n);
     g.bench_function("nalgebra_f32", |bch| {
         bch.iter(|| y32.gemm(1.0, &a32, &x32, 0.0))
     });
