@@ -123,6 +123,7 @@ macro_rules! kernel {
         /// dimensions of `d`, sizes checked by the caller. `chain`: every element a single fma
         /// chain, also for fewer than 4 columns (no pairwise path).
         #[multiversion(targets($target))]
+        // `row_pass!` with 1-row tiles writes `i0 + 1 <= m`, the form of the other passes.
         #[allow(clippy::int_plus_one)]
         fn $name(out: &mut [$t], a: &[$t], x: &[$t], d: Dims, acc: bool, chain: bool) {
             let Dims { m, n, ldx, ldo, .. } = d;
