@@ -83,27 +83,23 @@ macro_rules! pair_tile {
     ($t:ty, $r:expr, $d:expr, $a:expr, $xj:expr, $oj:expr, $i0:expr, $acc:expr) => {{
         let Dims { k, lda, .. } = $d;
         let mut p = [[0.0 as $t; $r]; 8];
+        // Term `kl` of the dot products into partial sum `kl mod 8`.
+        let add = |p: &mut [[$t; $r]; 8], kl: usize| {
+            let b = $xj[kl];
+            let ac: &[$t; $r] = (&$a[kl * lda + $i0..][..$r]).try_into().expect("tile rows");
+            for r in 0..$r {
+                p[kl % 8][r] = ac[r].mul_add(b, p[kl % 8][r]);
+            }
+        };
         let mut kk = 0;
         while kk + 8 <= k {
             for l in 0..8 {
-                let b = $xj[kk + l];
-                let ac: &[$t; $r] = (&$a[(kk + l) * lda + $i0..][..$r])
-                    .try_into()
-                    .expect("tile rows");
-                for r in 0..$r {
-                    p[l][r] = ac[r].mul_add(b, p[l][r]);
-                }
+                add(&mut p, kk + l);
             }
             kk += 8;
         }
-        for l in 0..k - kk {
-            let b = $xj[kk + l];
-            let ac: &[$t; $r] = (&$a[(kk + l) * lda + $i0..][..$r])
-                .try_into()
-                .expect("tile rows");
-            for r in 0..$r {
-                p[l][r] = ac[r].mul_add(b, p[l][r]);
-            }
+        for kl in kk..k {
+            add(&mut p, kl);
         }
         let o = &mut $oj[$i0..][..$r];
         for (r, ov) in o.iter_mut().enumerate() {
