@@ -186,6 +186,20 @@ pub fn gust_peaks(
     airspeed_mps: f64,
     dt_s: f64,
 ) -> Result<Vec<GustPeak>, ModelError> {
+    gust_peaks_window(sys, output, hgust_m, airspeed_mps, dt_s, 1.5, 2.0)
+}
+
+/// [`gust_peaks`] over a chosen window: the simulation runs `t_after_s` past the end of the
+/// longest gust and at least `t_min_s`.
+pub fn gust_peaks_window(
+    sys: &StateSpace<Continuous>,
+    output: &str,
+    hgust_m: &[f64],
+    airspeed_mps: f64,
+    dt_s: f64,
+    t_after_s: f64,
+    t_min_s: f64,
+) -> Result<Vec<GustPeak>, ModelError> {
     if !(dt_s > 0.0 && dt_s.is_finite()) {
         return Err(ModelError::BadArgument {
             name: "dt_s",
@@ -205,7 +219,7 @@ pub fn gust_peaks(
     let c = sys.c().rows(io, 1).into_owned();
     let dd = sys.d()[(io, ig)];
     let hmax = hgust_m.iter().cloned().fold(0.0, f64::max);
-    let t_end = (2.0 * hmax / airspeed_mps + 1.5).max(2.0);
+    let t_end = (2.0 * hmax / airspeed_mps + t_after_s).max(t_min_s);
     let steps = (t_end / dt_s).ceil() as usize;
     let ng = hgust_m.len();
     let mut x = Mat::zeros(n, ng);

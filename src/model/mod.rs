@@ -28,9 +28,9 @@ mod flutter;
 
 pub use aero::{flap_coefficients, indicial, lag_approximation, theodorsen};
 pub use analysis::{
-    bode_table, frequency_response, frf_peak, gust_peaks, log_grid, model_summary, plant_summary,
-    poles, BodeColumn, BodeTable, FrfPeak, GustPeak, ModelSummary, Pole, SUMMARY_DT_S,
-    SUMMARY_GUST_HALF_LENGTHS_M,
+    bode_table, frequency_response, frf_peak, gust_peaks, gust_peaks_window, log_grid,
+    model_summary, plant_summary, poles, BodeColumn, BodeTable, FrfPeak, GustPeak, ModelSummary,
+    Pole, SUMMARY_DT_S, SUMMARY_GUST_HALF_LENGTHS_M,
 };
 pub use assemble::{
     build_plant, build_plant_with, clamped_wing_frequencies_hz, in_vacuo_frequencies_hz,

@@ -23,6 +23,12 @@ pub struct GlaAnalysis {
     pub frf_peak_cl_rad_s: f64,
     /// `max_{w <= 1} |G_CL - G_OL| / max_w |G_OL|` for wrbm, theta, q.
     pub lowfreq_change: Vec<(String, f64)>,
+    /// `max |G_CL| / |G_OL|` on `d_gust -> WRBM` over `RATIO_BAND_RAD_S` (0.3..5 rad/s).
+    pub wrbm_ratio_band: f64,
+    /// Its frequency [rad/s].
+    pub wrbm_ratio_band_rad_s: f64,
+    /// `max_{w < 0.3} |G_CL - G_OL| / max_w |G_OL|` on `d_gust -> WRBM`.
+    pub wrbm_change_below_band: f64,
     /// `sigma_max(K(j 300)) / max_w sigma_max(K(j w))`.
     pub rolloff_ratio_300: f64,
     /// Smallest damping ratio of the oscillatory closed-loop poles in (1, 20) rad/s.
@@ -35,6 +41,80 @@ pub struct GlaAnalysis {
     pub phugoid_ol: Option<Pole>,
     /// Controller poles.
     pub controller_poles: Vec<Pole>,
+}
+
+/// The band of the relative low-frequency criterion [rad/s]: there `|G_CL| <= 1.05 |G_OL|` is
+/// asked; below it, where the free aircraft's open loop tends to zero, an absolute change.
+pub const RATIO_BAND_RAD_S: (f64, f64) = (0.3, 5.0);
+
+/// Gust half-lengths of the per-H load check [m]: 24 lengths from 4 to 50 m (geometric, so the short
+/// gusts near the envelope's critical length are dense).
+pub fn check_hgust_m() -> Vec<f64> {
+    crate::model::log_grid(4.0, 50.0, 24)
+}
+
+/// Time step of the per-H 1-cosine check [s] (exact FOH discretisation, as the engine).
+pub const CHECK_DT_S: f64 = 2e-3;
+
+/// How long the per-H check follows the response past the end of the gust [s]: longer than the
+/// sweep's 3 s, since a controller that moves the low-frequency response can raise the load in the
+/// rebound seconds after the gust.
+pub const CHECK_AFTER_S: f64 = 12.0;
+
+/// One gust length of the per-H check: open- and closed-loop 1-cosine WRBM peaks at 1 m/s.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct GustCheck {
+    /// Gust half-length [m].
+    pub hgust_m: f64,
+    /// Open-loop peak [N m per m/s].
+    pub ol_nm_per_mps: f64,
+    /// Closed-loop peak [N m per m/s].
+    pub cl_nm_per_mps: f64,
+}
+
+impl GustCheck {
+    /// Closed over open loop.
+    pub fn ratio(&self) -> f64 {
+        self.cl_nm_per_mps / self.ol_nm_per_mps
+    }
+
+    /// The controller raises this gust's peak (or the closed loop's peak is not finite).
+    pub fn raises(&self) -> bool {
+        !(self.ratio() <= 1.0)
+    }
+}
+
+/// Open- and closed-loop 1-cosine WRBM peaks of the full-order plant with `k`, per gust half-length.
+pub fn gust_check(
+    plant: &StateSpace<Continuous>,
+    k: &StateSpace<Continuous>,
+    airspeed_mps: f64,
+    hgust_m: &[f64],
+) -> Result<Vec<GustCheck>, LtiError> {
+    let err = |e: crate::model::ModelError| LtiError::Precondition(e.to_string());
+    let cl = closed_loop_full(plant, k)?;
+    let peaks = |s: &StateSpace<Continuous>| {
+        crate::model::gust_peaks_window(
+            s,
+            WRBM,
+            hgust_m,
+            airspeed_mps,
+            CHECK_DT_S,
+            CHECK_AFTER_S,
+            0.0,
+        )
+        .map_err(err)
+    };
+    let (ol, clp) = (peaks(plant)?, peaks(&cl)?);
+    Ok(ol
+        .iter()
+        .zip(&clp)
+        .map(|(o, c)| GustCheck {
+            hgust_m: o.hgust_m,
+            ol_nm_per_mps: o.peak_nm_per_mps,
+            cl_nm_per_mps: c.peak_nm_per_mps,
+        })
+        .collect())
 }
 
 /// Closed loop of the full plant with a physical controller: inputs `w_gust`, outputs every plant
@@ -126,6 +206,17 @@ pub fn analyse(
             .fold(0.0, f64::max);
         lowfreq_change.push((n.to_string(), ch / peak));
     }
+    let (mut ratio, mut ratio_w, mut below) = (0.0f64, 0.0, 0.0f64);
+    for (i, w) in grid.iter().enumerate() {
+        let (o, c) = (ol[i][(iw, gi)], clr[i][(iw, 0)]);
+        if (RATIO_BAND_RAD_S.0..=RATIO_BAND_RAD_S.1).contains(w) && c.norm() / o.norm() > ratio {
+            ratio = c.norm() / o.norm();
+            ratio_w = *w;
+        }
+        if *w < RATIO_BAND_RAD_S.0 {
+            below = below.max((c - o).norm() / frf_ol);
+        }
+    }
     let kf = k.freqresp(&grid);
     let kpeak = kf.iter().map(sigma_max).fold(0.0, f64::max);
     let k300 = sigma_max(&k.freqresp(&[300.0])[0]);
@@ -177,6 +268,9 @@ pub fn analyse(
         frf_peak_cl: frf_cl,
         frf_peak_cl_rad_s: frf_cl_w,
         lowfreq_change,
+        wrbm_ratio_band: ratio,
+        wrbm_ratio_band_rad_s: ratio_w,
+        wrbm_change_below_band: below,
         rolloff_ratio_300: if kpeak > 0.0 { k300 / kpeak } else { 0.0 },
         min_damping_below_20: min_pole.map_or(1.0, |p| p.zeta),
         min_damping_pole: min_pole,

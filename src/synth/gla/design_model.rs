@@ -1,8 +1,9 @@
 //! The reduced, normalised design model of one case (module header, "Design model") and the
 //! channels of objectives 1 and 2 on it, with the stacked plant of the full-order bound.
 
+use super::relative::relative_weight;
 use super::scales::{rows_of, select_rows, Scales, GUST, WRBM};
-use super::spec::GlaSpec;
+use super::spec::{GlaSpec, RelativeSpec};
 use super::GlaError;
 use crate::lti::reduce::{balred, Reduced};
 use crate::lti::{Continuous, LtiError, Mat, StateSpace};
@@ -116,10 +117,14 @@ pub fn design_model(
         .map_err(|e| case_err(e.to_string()))?;
     let s1 = 1.0 / spec.objective1.wrbm_peak_target;
     let stacked = stacked_plant(&ch1, &ch2, s1);
+    let relative = match &spec.relative {
+        Some(r) => Some(relative_channel(&pn, &ch1, r, &case_err)?),
+        None => None,
+    };
     Ok(DesignModel {
         stacked,
         label: label.to_string(),
-        channels: vec![
+        channels: [
             Channel {
                 name: format!("{label}: W1 G_CL"),
                 plant: ch1,
@@ -130,12 +135,67 @@ pub fn design_model(
                 plant: ch2,
                 scale: 1.0,
             },
-        ],
+        ]
+        .into_iter()
+        .chain(relative.map(|(plant, ratio)| Channel {
+            name: format!("{label}: W_R G_CL"),
+            plant,
+            scale: 1.0 / ratio,
+        }))
+        .collect(),
         reduced_order: nr,
         error_bound: red.error_bound,
         reference_order: nref,
         reference_error_bound: reference.error_bound,
     })
+}
+
+/// The relative objective's channel: objective 1's loop with `W_R` (from this case's full-order
+/// normalised open loop `pn`, gust -> WRBM, reduced to `model_order`) on its WRBM output, and the
+/// channel scale `1 / ratio`.
+fn relative_channel(
+    pn: &StateSpace<Continuous>,
+    ch1: &GenPlant,
+    r: &RelativeSpec,
+    case_err: &dyn Fn(String) -> GlaError,
+) -> Result<(GenPlant, f64), GlaError> {
+    let g = pn
+        .select_inputs(&[GUST.to_string()])?
+        .select_outputs(&[WRBM.to_string()])?;
+    let gr = balred(&g, r.model_order)
+        .map_err(|e| case_err(format!("reduction of the open loop for W_R failed: {e}")))?;
+    let w = relative_weight(&gr.system, r.floor_low, r.floor_high, r.floor_corner_rad_s)
+        .map_err(|e| case_err(format!("relative weight W_R: {e}")))?;
+    let (aw, bw, cw, dw) = w.into_matrices();
+    let (n, nw) = (ch1.a.nrows(), aw.nrows());
+    let mut a = Mat::zeros(n + nw, n + nw);
+    a.view_mut((0, 0), (n, n)).copy_from(&ch1.a);
+    a.view_mut((n, n), (nw, nw)).copy_from(&aw);
+    a.view_mut((n, 0), (nw, n)).copy_from(&(&bw * &ch1.c1));
+    let mut b1 = Mat::zeros(n + nw, ch1.b1.ncols());
+    b1.view_mut((0, 0), (n, ch1.b1.ncols())).copy_from(&ch1.b1);
+    b1.view_mut((n, 0), (nw, ch1.b1.ncols()))
+        .copy_from(&(&bw * &ch1.d11));
+    let mut b2 = Mat::zeros(n + nw, ch1.b2.ncols());
+    b2.view_mut((0, 0), (n, ch1.b2.ncols())).copy_from(&ch1.b2);
+    let mut c1 = Mat::zeros(1, n + nw);
+    c1.view_mut((0, 0), (1, n)).copy_from(&(&dw * &ch1.c1));
+    c1.view_mut((0, n), (1, nw)).copy_from(&cw);
+    let mut c2 = Mat::zeros(ch1.c2.nrows(), n + nw);
+    c2.view_mut((0, 0), (ch1.c2.nrows(), n)).copy_from(&ch1.c2);
+    let plant = GenPlant::new(
+        a,
+        b1,
+        b2,
+        c1,
+        c2,
+        &dw * &ch1.d11,
+        Mat::zeros(1, ch1.b2.ncols()),
+        ch1.d21.clone(),
+        None,
+    )
+    .map_err(|e| case_err(e.to_string()))?;
+    Ok((plant, r.ratio))
 }
 
 /// The case plant normalised: `y_n = y / s_y`, `u = s_u u_n` (gust in m/s).

@@ -20,6 +20,15 @@
 //!    objective 2 leaves the short period free (it sits above W2's band), and independent designs
 //!    moved it to damping ratios of 0.01–0.2 (issue 10).
 //!
+//! 5. the relative load objective `||W_R G_CL||inf <= ratio` on `d_gust -> WRBM`, `W_R` per case
+//!    the inverse spectral factor of `|G_OL|^2 + floor^2` ([`relative_weight`]): the closed loop
+//!    never above `ratio` times the open loop at any frequency, softened only where the open loop
+//!    is small (below the phugoid, above the flexible modes). Objective 2 bounds the change
+//!    against the WRBM *peak*, which where the open loop is 5 % of its peak (1 rad/s) allowed a
+//!    doubling: the first designs raised 1-cosine loads of long gusts (H = 20 m by 9 %, 50 m by
+//!    60 %) while cutting the envelope by a third. With this objective no gust of 4..50 m gets a
+//!    higher peak (tests/gla.rs), for a few points of envelope reduction.
+//!
 //! The objectives are combined as `max_l f_l` (HIFOO / hinfstruct "hard" goals with the targets
 //! folded into the weights): a design meets every target exactly when the optimum is at most 1,
 //! and the optimiser spends effort on whichever objective is worst, which is what an engineer
@@ -27,7 +36,7 @@
 //! traded below its target for another, which the acceptance criteria do not allow.
 //!
 //! **Files**, each importing only this one and those above it: `spec` (the TOML specification and
-//! its checks), `scales` (the normalisation scales and the output-row helpers), `design_model` (the
+//! its checks), `relative` (the weight of objective 5), `scales` (the normalisation scales and the output-row helpers), `design_model` (the
 //! reduced, normalised design model with the channels of objectives 1 and 2), `objectives`
 //! (objectives 3 and 4, the full-order lower bounds), `design` (one design, the per-case and robust
 //! driver [`synthesize_gla`]), `analysis` (full-order analysis of a physical controller). This file
@@ -37,19 +46,24 @@ mod analysis;
 mod design;
 mod design_model;
 mod objectives;
+mod relative;
 mod scales;
 mod spec;
 
-pub use analysis::{analyse, closed_loop_full, GlaAnalysis};
+pub use analysis::{
+    analyse, check_hgust_m, closed_loop_full, gust_check, GlaAnalysis, GustCheck, CHECK_DT_S,
+    RATIO_BAND_RAD_S,
+};
 pub use design::{denormalise, design, static_law_start, synthesize_gla, GlaDesign, GlaSynthesis};
 pub use design_model::{design_model, DesignModel};
 pub use objectives::{
     damping_constraint, lower_bound, lower_bounds, rolloff_channel, LowerBound, BOUND_EPSILON,
 };
+pub use relative::relative_weight;
 pub use scales::{scales, Scales};
 pub use spec::{
     DampingSpec, GlaSpec, Objective1Spec, Objective2Spec, Objective3Spec, OptimiserSpec,
-    StructureSpec, REFERENCE_GLA_TOML,
+    RelativeSpec, StructureSpec, REFERENCE_GLA_TOML,
 };
 
 use crate::lti::LtiError;

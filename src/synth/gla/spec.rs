@@ -44,6 +44,27 @@ pub struct Objective2Spec {
     pub reference_order: usize,
 }
 
+/// The relative load objective `||W_R G_CL||inf` on `d_gust -> WRBM`: at every frequency the
+/// closed-loop response at most `ratio` times the open loop's, softened by a floor where the open
+/// loop is small: `|W_R(jw)|^-2 = |G_OL(jw)|^2 + floor_low^2 + floor_high^2 |HP(jw)|^2`, `HP` a
+/// second-order Butterworth high-pass with corner `floor_corner_rad_s`. `W_R` is the stable,
+/// minimum-phase inverse spectral factor of that density (one Riccati equation), built per case
+/// from its own full-order open loop.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RelativeSpec {
+    /// Largest allowed `|G_CL| / |G_OL|` (1 = never more load than open loop).
+    pub ratio: f64,
+    /// Floor at low frequency, as a fraction of the scaling case's open-loop WRBM peak.
+    pub floor_low: f64,
+    /// Floor above the corner, as a fraction of the same peak.
+    pub floor_high: f64,
+    /// Corner of the high-pass that raises the floor [rad/s].
+    pub floor_corner_rad_s: f64,
+    /// Order of the balanced truncation of `G_OL` the weight is built from.
+    pub model_order: usize,
+}
+
 /// Objective 3.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -92,6 +113,9 @@ pub struct GlaSpec {
     pub objective1: Objective1Spec,
     /// Objective 2.
     pub objective2: Objective2Spec,
+    /// The relative load objective (absent: not designed for).
+    #[serde(default)]
+    pub relative: Option<RelativeSpec>,
     /// Objective 3.
     pub objective3: Objective3Spec,
     /// Objective 4.
@@ -103,7 +127,19 @@ pub struct GlaSpec {
 impl GlaSpec {
     /// Parses and validates TOML text.
     pub fn from_toml_str(s: &str) -> Result<Self, GlaError> {
-        let spec: GlaSpec = toml::from_str(s).map_err(|e| GlaError::Spec(e.to_string()))?;
+        let spec: GlaSpec = toml::from_str(s).map_err(|e| {
+            // One line: the message and where (toml's Display adds a multi-line snippet).
+            let line = e
+                .span()
+                .map(|sp| {
+                    format!(
+                        " (line {})",
+                        s[..sp.start.min(s.len())].matches('\n').count() + 1
+                    )
+                })
+                .unwrap_or_default();
+            GlaError::Spec(format!("{}{line}", e.message().trim().replace('\n', " ")))
+        })?;
         spec.validate()?;
         Ok(spec)
     }
@@ -148,6 +184,23 @@ impl GlaSpec {
                 "objective2.corner_rad_s must be positive, got {}",
                 o2.corner_rad_s
             ));
+        }
+        if let Some(r) = &self.relative {
+            if !(pos(r.ratio) && r.ratio < 10.0) {
+                return bad(format!(
+                    "relative.ratio must be in (0, 10), got {}",
+                    r.ratio
+                ));
+            }
+            if !(pos(r.floor_low) && pos(r.floor_high) && pos(r.floor_corner_rad_s)) {
+                return bad(format!(
+                    "relative.floor_low, floor_high and floor_corner_rad_s must be positive, got {}, {}, {}",
+                    r.floor_low, r.floor_high, r.floor_corner_rad_s
+                ));
+            }
+            if r.model_order == 0 {
+                return bad("relative.model_order must be at least 1".into());
+            }
         }
         let o3 = &self.objective3;
         if !(pos(o3.gain_max) && pos(o3.corner_rad_s)) {
