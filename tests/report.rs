@@ -470,7 +470,38 @@ fn summary_fits_one_screen() {
     let env = envelopes(&rows);
     let s = summary_table(&rows, &env, &gustsweep::report::LoadLabel::wrbm());
     assert!(s.starts_with("80 scenarios x 3 modes = 240 runs"), "{s}");
-    assert_eq!(s.lines().count(), 1 + 2 + env.len());
+    // Counts, header and rule, one row per envelope, and the line saying no load is raised.
+    assert_eq!(s.lines().count(), 1 + 2 + env.len() + 1);
+    assert!(
+        s.contains("no closed-loop peak above its open loop's"),
+        "{s}"
+    );
+    // A controller that raises one gust's peak is named, with the count and the worst ratio.
+    let mut raised = rows.clone();
+    let r = raised
+        .iter_mut()
+        .find(|r| r.controller == "mmac" && r.status == RunStatus::Ok)
+        .unwrap();
+    r.wrbm_peak_nm = 1.25 * r.wrbm_peak_ol_nm;
+    let (h, mass) = (r.hgust_m, r.mass_trajectory.clone());
+    let s2 = summary_table(
+        &raised,
+        &envelopes(&raised),
+        &gustsweep::report::LoadLabel::wrbm(),
+    );
+    let line = s2
+        .lines()
+        .find(|l| l.starts_with("WARNING mmac"))
+        .expect(&s2);
+    assert!(
+        line.contains("on 1 of ") && line.contains("worst 1.250x"),
+        "{line}"
+    );
+    assert!(
+        line.contains(&format!("H = {h:.1} m")) && line.contains(&mass),
+        "{line}"
+    );
+    assert!(!s2.contains("WARNING matched"), "{s2}");
     let m = env.iter().find(|e| e.controller == "matched").unwrap();
     assert!(s.contains(&format!("{:.1}", m.reduction_pct)));
     // 16 masses x 2 amplitudes x 3 modes = 96 envelope rows: one line per mode instead.

@@ -180,7 +180,8 @@ fn continuous(s: &System, what: &str) -> Result<StateSpace<Continuous>, CliError
     }
 }
 
-/// Runs `sweep gla`: writes gla_bode.csv + .svg, gla_objectives.csv, gla_robustness.csv.
+/// Runs `sweep gla`: writes gla_bode.csv + .svg, gla_objectives.csv, gla_robustness.csv,
+/// gla_gusts.csv.
 pub fn run_gla(a: &GlaArgs) -> Result<(), CliError> {
     let bundle = match &a.model {
         Some(p) => Bundle::load(p).map_err(|e| CliError::BadInput(e.to_string()))?,
@@ -211,6 +212,7 @@ pub fn run_gla(a: &GlaArgs) -> Result<(), CliError> {
         ("gla_bode.svg", report.bode_svg.as_bytes()),
         ("gla_objectives.csv", report.objectives_csv.as_bytes()),
         ("gla_robustness.csv", report.robustness_csv.as_bytes()),
+        ("gla_gusts.csv", report.gusts_csv.as_bytes()),
     ];
     let written: Vec<String> = crate::io::write_set_atomic(&a.out, &files)
         .map_err(|e| CliError::Runtime(e.to_string()))?

@@ -19,6 +19,9 @@ pub struct GlaReport {
     pub objectives_csv: String,
     /// Every controller on every grid plant.
     pub robustness_csv: String,
+    /// Per controller, case and gust half-length 4..50 m: open- and closed-loop 1-cosine WRBM
+    /// peaks, their ratio and whether the controller raises the load.
+    pub gusts_csv: String,
     /// Summary lines.
     pub summary: String,
 }
@@ -138,11 +141,13 @@ pub fn gla_report(
     let obj = objectives_csv(bundle, ctrls, &bound_of, &f_of, &mut summary)?;
     // Robustness: every controller on every grid plant within the design range.
     let rob = robustness_csv(bundle, ctrls)?;
+    let gusts = gusts_csv(bundle, ctrls, &mut summary)?;
     Ok(GlaReport {
         bode_csv: bode,
         bode_svg: svg,
         objectives_csv: obj,
         robustness_csv: rob,
+        gusts_csv: gusts,
         summary,
     })
 }
@@ -219,14 +224,10 @@ fn objectives_csv(
     let nc = bundle.cases.len();
     let mut obj = String::from(
         "controller,case,design_objectives,design_f,gamma_full,gamma_fixed_over_full,stable,spectral_abscissa_per_s,frf_peak_ol_nm_per_mps,frf_peak_cl_nm_per_mps,frf_peak_cl_rad_s,\
-lowfreq_change_wrbm,lowfreq_change_theta,lowfreq_change_q,k_rolloff_300_over_peak,min_damping_1_20_rad_s,min_damping_wn_rad_s,\
+lowfreq_change_wrbm,lowfreq_change_theta,lowfreq_change_q,wrbm_cl_over_ol_max_0p3_5_rad_s,wrbm_cl_over_ol_max_rad_s,wrbm_change_below_0p3_rad_s,k_rolloff_300_over_peak,min_damping_1_20_rad_s,min_damping_wn_rad_s,\
 phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controller_poles\n",
     );
-    let mut pairs: Vec<(usize, usize)> = (0..nc).map(|i| (i, i)).collect();
-    if ctrls.len() > nc {
-        pairs.extend((0..nc).map(|i| (nc, i)));
-    }
-    for (ki, ci) in pairs {
+    for (ki, ci) in pairs(nc, ctrls.len()) {
         let (kl, k) = &ctrls[ki];
         let c = &bundle.cases[ci];
         let an = gla::analyse(continuous(&c.plant, &c.label)?, k)?;
@@ -250,7 +251,7 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
             .collect();
         let _ = writeln!(
             obj,
-            "{kl},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
+            "{kl},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\"{}\"",
             c.label,
             objectives_of(bundle, kl),
             opt(f_of(kl)),
@@ -264,6 +265,9 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
             lf("wrbm"),
             lf("theta"),
             lf("q"),
+            an.wrbm_ratio_band,
+            an.wrbm_ratio_band_rad_s,
+            an.wrbm_change_below_band,
             an.rolloff_ratio_300,
             an.min_damping_below_20,
             an.min_damping_pole.map_or(f64::NAN, |p| p.wn_rad_s),
@@ -275,11 +279,76 @@ phugoid_ol_wn_rad_s,phugoid_ol_zeta,phugoid_cl_wn_rad_s,phugoid_cl_zeta,controll
         );
         let _ = writeln!(
             summary,
-            "{kl} on {}: stable {}, FRF peak {:.1} -> {:.1} N m/(m/s), low-freq change wrbm {:.3} theta {:.3} q {:.3}, |K(300)|/peak {:.3}, min zeta(1-20 rad/s) {:.3}",
-            c.label, an.stable, an.frf_peak_ol, an.frf_peak_cl, lf("wrbm"), lf("theta"), lf("q"), an.rolloff_ratio_300, an.min_damping_below_20
+            "{kl} on {}: stable {}, FRF peak {:.1} -> {:.1} N m/(m/s), |G_CL|/|G_OL| at most {:.3} over 0.3-5 rad/s (at {:.2}), |G_CL - G_OL| below 0.3 rad/s {:.3} of the peak, low-freq change wrbm {:.3} theta {:.3} q {:.3}, |K(300)|/peak {:.3}, min zeta(1-20 rad/s) {:.3}",
+            c.label, an.stable, an.frf_peak_ol, an.frf_peak_cl, an.wrbm_ratio_band, an.wrbm_ratio_band_rad_s, an.wrbm_change_below_band, lf("wrbm"), lf("theta"), lf("q"), an.rolloff_ratio_300, an.min_damping_below_20
         );
     }
     Ok(obj)
+}
+
+/// The controller/case pairs of the report: each case controller on its case, the robust one (if
+/// any, `ctrls[nc]`) on every case.
+fn pairs(nc: usize, n_ctrls: usize) -> Vec<(usize, usize)> {
+    let mut p: Vec<(usize, usize)> = (0..nc).map(|i| (i, i)).collect();
+    if n_ctrls > nc {
+        p.extend((0..nc).map(|i| (nc, i)));
+    }
+    p
+}
+
+/// `gla_gusts.csv`: per controller on its case(s), the 1-cosine WRBM peaks open and closed loop
+/// for 24 half-lengths 4..50 m at 1 m/s (full-order plant, exact FOH at 1 ms); a row is `raised`
+/// when the closed loop's peak exceeds the open loop's. One summary line per pair: the worst ratio,
+/// where, and every raised length.
+fn gusts_csv(
+    bundle: &Bundle,
+    ctrls: &[(String, StateSpace<Continuous>)],
+    summary: &mut String,
+) -> Result<String, crate::lti::LtiError> {
+    let hs = gla::check_hgust_m();
+    let mut csv = String::from(
+        "controller,case,hgust_m,ol_peak_nm_per_mps,cl_peak_nm_per_mps,cl_over_ol,raised\n",
+    );
+    for (ki, ci) in pairs(bundle.cases.len(), ctrls.len()) {
+        let (kl, k) = &ctrls[ki];
+        let c = &bundle.cases[ci];
+        let rows = gla::gust_check(continuous(&c.plant, &c.label)?, k, bundle.airspeed_mps, &hs)?;
+        for r in &rows {
+            let _ = writeln!(
+                csv,
+                "{kl},{},{},{},{},{},{}",
+                c.label,
+                r.hgust_m,
+                r.ol_nm_per_mps,
+                r.cl_nm_per_mps,
+                r.ratio(),
+                r.raises()
+            );
+        }
+        // total_cmp orders NaN (a closed loop that blew up) above every ratio.
+        let worst = rows
+            .iter()
+            .max_by(|a, b| a.ratio().total_cmp(&b.ratio()))
+            .expect("24 lengths");
+        let raised: Vec<String> = rows
+            .iter()
+            .filter(|r| r.raises())
+            .map(|r| format!("{:.1}", r.hgust_m))
+            .collect();
+        let _ = writeln!(
+            summary,
+            "{kl} on {}: 1-cosine peak closed/open loop over H 4..50 m at most {:.3} (H = {:.1} m){}",
+            c.label,
+            worst.ratio(),
+            worst.hgust_m,
+            if raised.is_empty() {
+                "; no gust raised".to_string()
+            } else {
+                format!("; RAISES the load at H = {} m", raised.join(", "))
+            }
+        );
+    }
+    Ok(csv)
 }
 
 /// `gla_robustness.csv`: every controller on every grid plant within the design mass range.

@@ -190,5 +190,48 @@ pub fn summary_table(
         );
         let _ = writeln!(out, "({} envelope rows: see envelope.csv)", envelopes.len());
     }
+    raised_lines(rows, &modes, &mut out);
     out
+}
+
+/// Per closed-loop mode, the swept gusts whose closed-loop peak exceeds the open-loop peak of the
+/// same scenario: count and worst ratio (a GLA controller should never raise a load), or one line
+/// saying none does.
+fn raised_lines(rows: &[ScenarioRow], modes: &[&String], out: &mut String) {
+    let mut any = false;
+    let mut compared = 0usize;
+    for m in modes.iter().filter(|m| m.as_str() != "open-loop") {
+        let cmp: Vec<&ScenarioRow> = rows
+            .iter()
+            .filter(|r| &r.controller == *m && r.status == RunStatus::Ok)
+            .filter(|r| r.wrbm_peak_ol_nm.is_finite() && r.wrbm_peak_ol_nm > 0.0)
+            .collect();
+        compared += cmp.len();
+        let raised: Vec<&&ScenarioRow> = cmp
+            .iter()
+            .filter(|r| r.wrbm_peak_nm > r.wrbm_peak_ol_nm)
+            .collect();
+        let Some(worst) = raised.iter().max_by(|a, b| {
+            (a.wrbm_peak_nm / a.wrbm_peak_ol_nm).total_cmp(&(b.wrbm_peak_nm / b.wrbm_peak_ol_nm))
+        }) else {
+            continue;
+        };
+        any = true;
+        let _ = writeln!(
+            out,
+            "WARNING {m}: closed-loop peak above open loop on {} of {} runs (worst {:.3}x at H = {} m, {}, {})",
+            raised.len(),
+            cmp.len(),
+            worst.wrbm_peak_nm / worst.wrbm_peak_ol_nm,
+            f1(worst.hgust_m),
+            worst.mass_trajectory,
+            amp_title(&worst.amplitude_spec)
+        );
+    }
+    if !any && compared > 0 {
+        let _ = writeln!(
+            out,
+            "no closed-loop peak above its open loop's ({compared} runs compared)"
+        );
+    }
 }
