@@ -31,6 +31,9 @@ pub struct SynthArgs {
     /// CSV and print them.
     #[arg(long)]
     pub mdf_table: Option<PathBuf>,
+    /// GLA specification TOML (default: the embedded `models/gla.toml`).
+    #[arg(long)]
+    pub gla: Option<PathBuf>,
 }
 
 /// `sweep synth --mdf-design`.
@@ -97,6 +100,19 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
     let t0 = std::time::Instant::now();
     let quiet = a.quiet;
     let method = a.mdf_design.method();
+    let (spec, spec_toml) = match &a.gla {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| CliError::BadInput(format!("cannot read {}: {e}", p.display())))?;
+            let spec = crate::synth::gla::GlaSpec::from_toml_str(&text)
+                .map_err(|e| CliError::BadInput(format!("{}: {e}", p.display())))?;
+            (spec, text)
+        }
+        None => (
+            crate::synth::gla::GlaSpec::reference(),
+            crate::synth::gla::REFERENCE_GLA_TOML.to_string(),
+        ),
+    };
     if let Some(src) = &a.mdfs_for {
         return run_mdfs_only(a, src, &method, t0);
     }
@@ -105,13 +121,18 @@ pub fn run_synth(a: &SynthArgs) -> Result<(), CliError> {
         Some(_) => Some(mdf_table(None).map_err(|e| CliError::Runtime(e.to_string()))?),
         None => None,
     };
-    let (b, syn, gla, choices) =
-        crate::synth::synthesize_reference_bundle_with(&method, threads, &|m| {
+    let (b, syn, gla, choices) = crate::synth::synthesize_reference_bundle_with_spec(
+        &method,
+        &spec,
+        &spec_toml,
+        threads,
+        &|m| {
             if !quiet {
-                eprintln!("{m}");
+                eprintln!("{m} [{:.0} s]", t0.elapsed().as_secs_f64());
             }
-        })
-        .map_err(|e| CliError::Runtime(e.to_string()))?;
+        },
+    )
+    .map_err(|e| CliError::Runtime(e.to_string()))?;
     let sha = b
         .save(&a.out)
         .map_err(|e| CliError::Runtime(e.to_string()))?;

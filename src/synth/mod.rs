@@ -322,6 +322,9 @@ pub fn attach_gla(
         "gla_scales".into(),
         serde_json::to_value(&syn.scales).unwrap_or(serde_json::Value::Null),
     );
+    b.provenance
+        .extra
+        .insert("gla_synthesis_cpu".into(), synthesis_cpu());
     b.provenance.description.push_str(&format!(
         " GLA controllers: per case a {}-state, zero-feedthrough H-infinity controller (structured synthesis, \
          nonsmooth BFGS; objectives of paper §IV.A plus rigid-body outputs and closed-loop damping, weights in \
@@ -329,6 +332,43 @@ pub fn attach_gla(
         spec.structure.order
     ));
     Ok(syn)
+}
+
+/// The machine a synthesis ran on, for the provenance: architecture, the CPU features that can
+/// change floating-point results (kernels chosen at run time by them), and the matrix-product
+/// kernel of this build. `portable` (pinned by `.cargo/config.toml`) gives the same products on
+/// every CPU; a build without it says so.
+pub fn synthesis_cpu() -> serde_json::Value {
+    #[allow(unused_mut)]
+    let mut features: Vec<&str> = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    {
+        for (name, on) in [
+            ("sse4.2", std::arch::is_x86_feature_detected!("sse4.2")),
+            ("avx", std::arch::is_x86_feature_detected!("avx")),
+            ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+            ("fma", std::arch::is_x86_feature_detected!("fma")),
+            ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
+        ] {
+            if on {
+                features.push(name);
+            }
+        }
+    }
+    serde_json::json!({
+        "arch": std::env::consts::ARCH,
+        "features": features,
+        "matrix_kernel": matrix_kernel(),
+    })
+}
+
+/// The matrix-product kernel of this build: `portable` when matrixmultiply was built with none of
+/// its CPU features enabled (the project's `.cargo/config.toml`), else `cpu-dispatched`.
+pub fn matrix_kernel() -> &'static str {
+    match option_env!("MMTEST_FEATURE") {
+        Some("portable") => "portable",
+        _ => "cpu-dispatched",
+    }
 }
 
 /// Synthesises the reference bundle from the embedded FLEXOP description: plant family, MDFs
@@ -360,9 +400,35 @@ pub fn synthesize_reference_bundle_with(
     ),
     SynthError,
 > {
+    synthesize_reference_bundle_with_spec(
+        method,
+        &gla::GlaSpec::reference(),
+        gla::REFERENCE_GLA_TOML,
+        threads,
+        progress,
+    )
+}
+
+/// [`synthesize_reference_bundle_with`] with a GLA specification of the user's (`spec`, parsed from
+/// `spec_toml`, which the provenance keeps).
+#[allow(clippy::type_complexity)]
+pub fn synthesize_reference_bundle_with_spec(
+    method: &mdf::MdfMethod,
+    spec: &gla::GlaSpec,
+    spec_toml: &str,
+    threads: usize,
+    progress: &dyn Fn(&str),
+) -> Result<
+    (
+        Bundle,
+        mdf::MdfSynthesis,
+        gla::GlaSynthesis,
+        Vec<mdf::NoiseAwareChoice>,
+    ),
+    SynthError,
+> {
     let (mut b, syn, choices) = reference_bundle_with_mdf_method(method)?;
-    let spec = gla::GlaSpec::reference();
-    let g = attach_gla(&mut b, &spec, gla::REFERENCE_GLA_TOML, threads, progress)?;
+    let g = attach_gla(&mut b, spec, spec_toml, threads, progress)?;
     Ok((b, syn, g, choices))
 }
 

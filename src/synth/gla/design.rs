@@ -30,6 +30,22 @@ pub struct GlaDesign {
     pub iterations: usize,
     /// Wall time.
     pub elapsed: Duration,
+    /// Starts ended by the wall-clock limit. The iteration limit ends a start at the same point on
+    /// every machine; the wall-clock limit does not, so a design it cut short is not reproducible.
+    pub timed_out: usize,
+}
+
+impl GlaDesign {
+    /// The warning for a design the wall-clock limit cut short, if it was.
+    pub fn time_warning(&self, spec: &GlaSpec) -> Option<String> {
+        (self.timed_out > 0).then(|| {
+            format!(
+                "warning: GLA {}: {} of {} starts stopped at optimiser.time_limit_s = {} s; the design \
+                 depends on this machine's speed (raise the limit)",
+                self.label, self.timed_out, self.starts, spec.optimiser.time_limit_s
+            )
+        })
+    }
 }
 
 /// Physical controller from a normalised one: `B = B_n diag(1/s_y)`, `C = diag(s_u) C_n`.
@@ -140,6 +156,12 @@ pub fn design(
     };
     let s =
         hinfstruct::synthesize(channels, starts, &opts).map_err(|e| GlaError::case(label, e))?;
+    let timed_out = s
+        .starts
+        .iter()
+        .filter(|r| r.stop == hinfstruct::Stop::Time)
+        .count();
+
     let controller = denormalise(&s.controller, sc, spec)?;
     let mut objectives: Vec<(String, f64)> = channels
         .iter()
@@ -158,6 +180,7 @@ pub fn design(
         starts: s.starts.len(),
         iterations: s.starts.iter().map(|r| r.iterations).sum(),
         elapsed: s.elapsed,
+        timed_out,
     })
 }
 
@@ -244,6 +267,9 @@ pub fn synthesize_gla(
                 .join(", "),
             d.elapsed.as_secs_f64()
         ));
+        if let Some(w) = d.time_warning(spec) {
+            progress(&w);
+        }
         designs[i] = Some(d);
     }
     let cases_out: Vec<GlaDesign> = designs
@@ -264,6 +290,9 @@ pub fn synthesize_gla(
         robust.f,
         robust.elapsed.as_secs_f64()
     ));
+    if let Some(w) = robust.time_warning(spec) {
+        progress(&w);
+    }
     // Second pass: each case again from its own design and from the robust one (which is feasible
     // for every case and, designed over all three, often the better start; measured: it raised the
     // 150 g envelope reduction of `matched` above the robust controller's).
@@ -280,10 +309,14 @@ pub fn synthesize_gla(
             d0.f,
             d.elapsed.as_secs_f64()
         ));
+        if let Some(w) = d.time_warning(spec) {
+            progress(&w);
+        }
         refined.push(GlaDesign {
             starts: d.starts + d0.starts,
             iterations: d.iterations + d0.iterations,
             elapsed: d.elapsed + d0.elapsed,
+            timed_out: d.timed_out + d0.timed_out,
             ..d
         });
     }
