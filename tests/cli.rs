@@ -602,7 +602,8 @@ fn absurd_thread_counts_are_capped_not_hung() {
 }
 
 /// `sweep synth`'s MDF options (issue 14): a missing, malformed or directory `--mdfs-for` bundle,
-/// an unknown `--mdf-design`, an `--mdf-table` or `--out` that cannot be written. Each is refused
+/// an unknown `--mdf-design`, an `--mdf-table` or `--out` that cannot be written, a `--gla`
+/// specification that is missing, has an unknown key or a bad value. Each is refused
 /// before any synthesis: one line naming what is wrong, exit code 2, neither the bundle nor the
 /// table written.
 #[test]
@@ -620,6 +621,15 @@ fn synth_mdf_option_bad_inputs_give_one_line_exit_2_and_no_files() {
     std::fs::create_dir(&table_dir).unwrap();
     let out = dir.path().join("out_should_not_exist.json");
     let table = dir.path().join("table_should_not_exist.csv");
+    let spec = gustsweep::synth::gla::REFERENCE_GLA_TOML;
+    let bad_spec_key = dir.path().join("bad_key.toml");
+    std::fs::write(
+        &bad_spec_key,
+        spec.replace("[damping]", "[damping]\nbogus = 1"),
+    )
+    .unwrap();
+    let bad_spec_value = dir.path().join("bad_value.toml");
+    std::fs::write(&bad_spec_value, spec.replace("ratio = 0.95", "ratio = 0")).unwrap();
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
@@ -654,6 +664,12 @@ fn synth_mdf_option_bad_inputs_give_one_line_exit_2_and_no_files() {
         ),
         // Without --mdfs-for the check must come before the minutes of the full synthesis.
         (vec!["--mdf-table".into(), s(&table_under_file)], "mdf.csv"),
+        (
+            vec!["--gla".into(), "/nonexistent/gla.toml".into()],
+            "gla.toml",
+        ),
+        (vec!["--gla".into(), s(&bad_spec_key)], "bogus"),
+        (vec!["--gla".into(), s(&bad_spec_value)], "relative.ratio"),
         (
             vec![
                 "--mdfs-for".into(),
