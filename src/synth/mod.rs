@@ -384,22 +384,22 @@ pub fn synthesize_reference_bundle(
     Ok((b, syn, g))
 }
 
+/// What the reference synthesis makes: the bundle, its MDF and GLA syntheses, and the noise-aware
+/// MDF choices (empty for the exact design).
+pub type ReferenceSynthesis = (
+    Bundle,
+    mdf::MdfSynthesis,
+    gla::GlaSynthesis,
+    Vec<mdf::NoiseAwareChoice>,
+);
+
 /// [`synthesize_reference_bundle`] with the MDF design chosen by `method` (the exact one gives
 /// exactly [`synthesize_reference_bundle`]; the GLA controllers do not depend on the MDFs).
-#[allow(clippy::type_complexity)]
 pub fn synthesize_reference_bundle_with(
     method: &mdf::MdfMethod,
     threads: usize,
     progress: &dyn Fn(&str),
-) -> Result<
-    (
-        Bundle,
-        mdf::MdfSynthesis,
-        gla::GlaSynthesis,
-        Vec<mdf::NoiseAwareChoice>,
-    ),
-    SynthError,
-> {
+) -> Result<ReferenceSynthesis, SynthError> {
     synthesize_reference_bundle_with_spec(
         method,
         &gla::GlaSpec::reference(),
@@ -411,22 +411,13 @@ pub fn synthesize_reference_bundle_with(
 
 /// [`synthesize_reference_bundle_with`] with a GLA specification of the user's (`spec`, parsed from
 /// `spec_toml`, which the provenance keeps).
-#[allow(clippy::type_complexity)]
 pub fn synthesize_reference_bundle_with_spec(
     method: &mdf::MdfMethod,
     spec: &gla::GlaSpec,
     spec_toml: &str,
     threads: usize,
     progress: &dyn Fn(&str),
-) -> Result<
-    (
-        Bundle,
-        mdf::MdfSynthesis,
-        gla::GlaSynthesis,
-        Vec<mdf::NoiseAwareChoice>,
-    ),
-    SynthError,
-> {
+) -> Result<ReferenceSynthesis, SynthError> {
     let (mut b, syn, choices) = reference_bundle_with_mdf_method(method)?;
     let g = attach_gla(&mut b, spec, spec_toml, threads, progress)?;
     Ok((b, syn, g, choices))
