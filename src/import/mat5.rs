@@ -45,6 +45,9 @@ const FLAG_LOGICAL: u32 = 0x0200;
 const MAX_DEPTH: usize = 64;
 /// Largest decompressed variable accepted (guards memory against zip bombs).
 const MAX_INFLATED: u64 = 1 << 32;
+/// Most elements of a struct array without fields, which take no bytes in the file and so are
+/// not bounded by its length.
+const MAX_EMPTY_STRUCTS: usize = 1 << 20;
 
 /// The advice given for MATLAB objects (ss, tf, ...), shared with the v7.3 reader.
 pub(crate) const OBJECT_ADVICE: &str = "MATLAB ss/tf objects cannot be read; in MATLAB save the matrices instead: [A,B,C,D] = ssdata(sys); save(f, 'A','B','C','D') or s = struct(sys)";
@@ -407,6 +410,11 @@ impl Reader {
                     });
                 }
                 let per = if class == MX_CELL { 1 } else { names.len() };
+                if per == 0 && count > MAX_EMPTY_STRUCTS {
+                    return Err(format!(
+                        "{shape} struct without fields claims more than {MAX_EMPTY_STRUCTS} elements"
+                    ));
+                }
                 let total = count.checked_mul(per).ok_or("too many elements")?;
                 // each element takes at least an 8-byte tag
                 if total > body.len().saturating_sub(p) / 8 {
@@ -492,7 +500,17 @@ impl Reader {
                 let ir = self.ints(it, ir_d)?;
                 let (jt, jc_d, q2) = self.element(body, q, false)?;
                 let jc = self.ints(jt, jc_d)?;
-                let nnz = jc.last().copied().unwrap_or(0).max(0) as usize;
+                let nnz = usize::try_from(jc.last().copied().unwrap_or(0).max(0))
+                    .map_err(|_| "sparse non-zero count overflows")?;
+                // The row indices bound the non-zeros, so they are checked before any value of a
+                // logical matrix without `pr` is made.
+                if jc.len() != cols + 1 || nnz > ir.len() {
+                    return Err(format!(
+                        "inconsistent sparse {shape} (ir {}, jc {}, {nnz} non-zeros)",
+                        ir.len(),
+                        jc.len(),
+                    ));
+                }
                 let pr: Vec<f64> = match self.element(body, q2, false) {
                     Ok((pt, pd, _)) => match self.reals(pt, pd, self.numbers(pt, pd)?.len())? {
                         Some(v) => v,
@@ -502,7 +520,7 @@ impl Reader {
                     Err(e) => return Err(e),
                 };
                 let _ = nzmax;
-                if jc.len() != cols + 1 || nnz > ir.len() || nnz > pr.len() {
+                if nnz > pr.len() {
                     return Err(format!(
                         "inconsistent sparse {shape} (ir {}, jc {}, pr {})",
                         ir.len(),
@@ -633,6 +651,69 @@ mod tests {
         }
         for cut in 0..f.len() {
             let _ = read(Path::new("t.mat"), &f[..cut]);
+        }
+    }
+
+    fn int32s(v: &[i32]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    /// The error of reading a one-variable file of `body`, which must not be a value.
+    fn refused(body: &[u8]) -> String {
+        match read(Path::new("t.mat"), &file_with(body)) {
+            Err(e) => e.to_string(),
+            Ok(v) => panic!("read {v:?}"),
+        }
+    }
+
+    #[test]
+    fn a_huge_struct_array_without_fields_is_refused_not_allocated() {
+        let mut body = el(MI_UINT32, &int32s(&[i32::from(MX_STRUCT), 0]));
+        body.extend(el(MI_INT32, &int32s(&[1_000_000_000, 1_000_000_000])));
+        body.extend(el(MI_INT8, b"s"));
+        body.extend(el(MI_INT32, &int32s(&[32])));
+        body.extend(el(MI_INT8, b""));
+        let e = refused(&body);
+        assert!(
+            e.contains("1000000000x1000000000 struct without fields"),
+            "{e}"
+        );
+        // A 2x3 struct array without fields still reads, as six empty structs.
+        let mut body = el(MI_UINT32, &int32s(&[i32::from(MX_STRUCT), 0]));
+        body.extend(el(MI_INT32, &int32s(&[2, 3])));
+        body.extend(el(MI_INT8, b"s"));
+        body.extend(el(MI_INT32, &int32s(&[32])));
+        body.extend(el(MI_INT8, b""));
+        match &read(Path::new("t.mat"), &file_with(&body)).unwrap()[0].1 {
+            Value::Cell { rows, cols, items } => {
+                assert_eq!((*rows, *cols, items.len()), (2, 3, 6));
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    /// A logical sparse 2x2 without `pr` whose last column pointer is `last` (jc as int64).
+    fn logical_sparse(last: i64) -> Vec<u8> {
+        let flags = (FLAG_LOGICAL | u32::from(MX_SPARSE)) as i32;
+        let mut body = el(MI_UINT32, &int32s(&[flags, 1]));
+        body.extend(el(MI_INT32, &int32s(&[2, 2])));
+        body.extend(el(MI_INT8, b"L"));
+        body.extend(el(MI_INT32, &int32s(&[1])));
+        let jc: Vec<u8> = [0i64, 0, last].iter().flat_map(|x| x.to_le_bytes()).collect();
+        body.extend(el(MI_INT64, &jc));
+        body
+    }
+
+    #[test]
+    fn a_logical_sparse_matrix_claiming_huge_non_zeros_is_refused_not_allocated() {
+        for last in [1i64 << 40, 1 << 61, i64::MAX] {
+            let e = refused(&logical_sparse(last));
+            assert!(e.contains("inconsistent sparse 2x2"), "{last}: {e}");
+        }
+        // One non-zero, as the single row index says: a 1 at (2, 2).
+        match &read(Path::new("t.mat"), &file_with(&logical_sparse(1))).unwrap()[0].1 {
+            Value::Matrix(m) => assert_eq!(m.data, vec![0.0, 0.0, 0.0, 1.0]),
+            v => panic!("{v:?}"),
         }
     }
 }
