@@ -516,6 +516,29 @@ fn broken_bundle_corpus() {
             |v| v["cases"][0]["plant"]["a"] = json!([0.0, 1.0, -1.0, 0.0]),
             &["cases[0].plant", "matrix a", "flat list of 4 entries"],
         ),
+        (
+            // In the case and its mass-grid twin, so that the family check passes.
+            "huge plant entry",
+            |v| {
+                v["cases"][0]["plant"]["b"][1][2] = json!(1e300);
+                v["mass_grid"][3]["plant"]["b"][1][2] = json!(1e300);
+            },
+            &[
+                "cases[0].plant",
+                "matrix b entry (1, 2)",
+                "is 1e300, beyond the largest accepted magnitude 1e30",
+            ],
+        ),
+        (
+            "huge controller entry",
+            |v| v["cases"][1]["controller"]["c"][1][0] = json!(-1e300),
+            &["cases[1].controller", "matrix c entry (1, 0)", "-1e300"],
+        ),
+        (
+            "huge mdf entry",
+            |v| v["cases"][2]["mdf"]["a"][0][0] = json!(2e30),
+            &["cases[2].mdf", "matrix a entry (0, 0)", "2e30"],
+        ),
     ];
     for (name, mutate, frags) in corpus {
         let mut v = base();

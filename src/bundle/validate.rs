@@ -188,10 +188,45 @@ impl Bundle {
     /// inputs are measured outputs and its outputs are exactly `u_ail`, `u_rud`; evaluator and
     /// switching parameters in range. Errors name the system or field.
     pub fn validate(&self) -> Result<(), BundleError> {
+        self.validate_entries()?;
         self.validate_cases()?;
         self.validate_family()?;
         self.validate_systems()?;
         self.validate_parameters()
+    }
+
+    /// Every matrix entry of every system is finite and within
+    /// [`MAX_ENTRY_MAGNITUDE`](crate::lti::MAX_ENTRY_MAGNITUDE): larger ones overflow the norms and
+    /// decompositions of the analyses and syntheses.
+    fn validate_entries(&self) -> Result<(), BundleError> {
+        let mut systems: Vec<(String, &System)> = Vec::new();
+        for (i, c) in self.cases.iter().enumerate() {
+            systems.push((format!("cases[{i}].plant"), &c.plant));
+            if let Some(q) = &c.mdf {
+                systems.push((format!("cases[{i}].mdf"), q));
+            }
+            if let Some(k) = &c.controller {
+                systems.push((format!("cases[{i}].controller"), k));
+            }
+        }
+        for (j, g) in self.mass_grid.iter().enumerate() {
+            systems.push((format!("mass_grid[{j}].plant"), &g.plant));
+        }
+        if let Some(k) = &self.robust_controller {
+            systems.push(("robust_controller".to_string(), k));
+        }
+        for (at, s) in systems {
+            for (matrix, m) in [("a", s.a()), ("b", s.b()), ("c", s.c()), ("d", s.d())] {
+                if let Some(reason) = crate::lti::magnitude::entry_problem(m) {
+                    return Err(BundleError::Matrix {
+                        system: at,
+                        matrix,
+                        reason,
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Name, airspeed, case labels and masses.

@@ -59,7 +59,8 @@ pub(crate) fn jacobi_svd(m: &Mat) -> (Mat, Vec<f64>, Mat) {
         }
     }
     let mut order: Vec<(f64, usize)> = (0..c).map(|j| (a.column(j).norm(), j)).collect();
-    order.sort_by(|x, y| y.0.partial_cmp(&x.0).expect("finite singular values"));
+    // Descending; a NaN norm (from non-finite entries) sorts first instead of stopping the sort.
+    order.sort_by(|x, y| y.0.total_cmp(&x.0));
     let mut u = Mat::zeros(r, c);
     let mut vs = Mat::zeros(c, c);
     let mut s = Vec::with_capacity(c);

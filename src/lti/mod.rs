@@ -8,6 +8,7 @@ pub mod discretize;
 pub mod freq;
 pub mod linalg;
 pub mod lyap;
+pub mod magnitude;
 pub mod norms;
 pub mod reduce;
 pub mod riccati;
@@ -16,6 +17,7 @@ mod ss;
 pub mod stein;
 pub mod weighted;
 
+pub use magnitude::{check_entries, MAX_ENTRY_MAGNITUDE};
 pub use ss::interconnect::{block_diag, connect};
 pub use ss::{Continuous, Discrete, StateSpace, TimeDomain};
 
