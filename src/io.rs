@@ -25,14 +25,103 @@ pub enum WriteError {
     },
 }
 
+/// The refusal of an output path at which something other than a regular file stands (a
+/// directory, a FIFO, a device, a link): it is never replaced.
+fn not_a_file(path: &Path, kind: &str) -> WriteError {
+    WriteError::Write {
+        path: path.to_path_buf(),
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("it exists and is {kind}, not a regular file"),
+        ),
+    }
+}
+
+/// Where the bytes of an output path go.
+#[derive(Debug, PartialEq)]
+pub enum Target {
+    /// A regular file, new or replaced through a temporary name and a rename; links to a regular
+    /// file are resolved, so the link stays and its target is replaced.
+    File(PathBuf),
+    /// `/dev/stdout`: written through, never renamed over.
+    Stdout,
+}
+
+/// What kind of non-regular file `t` is, for messages.
+fn kind_of(t: std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if t.is_symlink() {
+        "a symbolic link"
+    } else if t.is_dir() {
+        "a directory"
+    } else {
+        "a special file"
+    }
+}
+
+/// Resolves an output path before anything is written: a missing path or a regular file (or a
+/// link to one) is a [`Target::File`], `/dev/stdout` is [`Target::Stdout`], anything else that
+/// exists (a directory, a FIFO, a device, a dangling link) is refused.
+pub fn output_target(path: &Path) -> Result<Target, WriteError> {
+    if path == Path::new("/dev/stdout") {
+        return Ok(Target::Stdout);
+    }
+    let Ok(link) = std::fs::symlink_metadata(path) else {
+        return Ok(Target::File(path.to_path_buf()));
+    };
+    if link.is_file() {
+        return Ok(Target::File(path.to_path_buf()));
+    }
+    let not_a_file = |kind| not_a_file(path, kind);
+    if !link.file_type().is_symlink() {
+        return Err(not_a_file(kind_of(link.file_type())));
+    }
+    match (std::fs::metadata(path), std::fs::canonicalize(path)) {
+        (Ok(m), Ok(real)) if m.is_file() => Ok(Target::File(real)),
+        (Ok(m), _) => Err(not_a_file(kind_of(m.file_type()))),
+        _ => Err(not_a_file("a link to nothing")),
+    }
+}
+
 /// The temporary name of `dir/name` while it is written (hidden, with the process id).
 fn tmp_name(dir: &Path, name: &str) -> PathBuf {
     dir.join(format!(".{name}.tmp-{}", std::process::id()))
 }
 
-/// Writes `bytes` to `path` through a temporary name beside it and a rename. The directory must
-/// exist.
+/// Writes `bytes` to `path` through a temporary name beside it and a rename ([`output_target`]:
+/// never over a directory, FIFO or device; `/dev/stdout` written through). The directory must
+/// exist. On any failure the temporary file is removed (a full disk keeps no partial file).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let path = match output_target(path)? {
+        Target::Stdout => {
+            use std::io::Write;
+            let mut out = std::io::stdout().lock();
+            return out
+                .write_all(bytes)
+                .and_then(|()| out.flush())
+                .map_err(|source| WriteError::Write {
+                    path: path.to_path_buf(),
+                    source,
+                });
+        }
+        Target::File(p) => p,
+    };
+    let path = path.as_path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -41,10 +130,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         .file_name()
         .map_or_else(|| "out".into(), |f| f.to_string_lossy().into_owned());
     let tmp = tmp_name(&dir, &name);
-    std::fs::write(&tmp, bytes).map_err(|source| WriteError::Write {
-        path: tmp.clone(),
-        source,
-    })?;
+    if let Err(source) = std::fs::write(&tmp, bytes) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(WriteError::Write {
+            path: path.to_path_buf(),
+            source,
+        });
+    }
     std::fs::rename(&tmp, path).map_err(|source| {
         let _ = std::fs::remove_file(&tmp);
         WriteError::Write {
@@ -54,8 +146,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     })
 }
 
-/// Writes a set of files into `dir` (created if missing) as one step: every file goes to its
-/// temporary name first, and only when all are written are they renamed into place; on any failure
+/// Writes a set of files into `dir` (created if missing) as one step: a name taken by anything but
+/// a regular file (a directory, a FIFO, a link) is refused before anything is written; every file
+/// goes to its temporary name first, and only when all are written are they renamed into place; on any failure
 /// the temporary files are removed and no file of the set replaces an existing one (up to a rename
 /// failing halfway, which leaves the earlier ones renamed). Returns the final paths in order.
 pub fn write_set_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathBuf>, WriteError> {
@@ -63,6 +156,13 @@ pub fn write_set_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathB
         path: dir.to_path_buf(),
         source,
     })?;
+    for (name, _) in files {
+        if let Ok(m) = std::fs::symlink_metadata(dir.join(name)) {
+            if !m.is_file() {
+                return Err(not_a_file(&dir.join(name), kind_of(m.file_type())));
+            }
+        }
+    }
     let mut written: Vec<(PathBuf, PathBuf)> = Vec::new();
     let cleanup = |w: &[(PathBuf, PathBuf)]| {
         for (tmp, _) in w {
@@ -74,7 +174,10 @@ pub fn write_set_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathB
         if let Err(source) = std::fs::write(&tmp, bytes) {
             cleanup(&written);
             let _ = std::fs::remove_file(&tmp);
-            return Err(WriteError::Write { path: tmp, source });
+            return Err(WriteError::Write {
+                path: dir.join(name),
+                source,
+            });
         }
         written.push((tmp, dir.join(name)));
     }

@@ -80,7 +80,9 @@ pub fn worker_threads(requested: Option<usize>, quiet: bool) -> Result<usize, Cl
     }
 }
 
-/// Checks that a file can be written at `path` (its directory exists and accepts files).
+/// Checks that a file can be written at `path`: nothing but a regular file (or a link to one)
+/// stands there, or it is `/dev/stdout` (`crate::io::output_target`), and its directory exists
+/// and accepts files.
 pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError> {
     if path.is_dir() {
         return Err(CliError::bad(format!(
@@ -88,6 +90,11 @@ pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError
             path.display()
         )));
     }
+    let path = match crate::io::output_target(path).map_err(CliError::bad)? {
+        crate::io::Target::Stdout => return Ok(()),
+        crate::io::Target::File(p) => p,
+    };
+    let path = path.as_path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),

@@ -1,0 +1,145 @@
+//! The real `sweep` binary on hostile input: crafted files, absurd sizes and values, output paths
+//! that are not regular files, a write that fails halfway. Each must give one line naming the
+//! problem, exit code 2 (bad input) or 1 (a failed write), no panic, nothing written and nothing
+//! that was there lost.
+
+mod common;
+
+use common::bin::sweep;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Asserts exit code 2, one line of stderr containing every fragment, and no panic.
+fn refused(o: &Output, what: &str, frags: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{what}: stderr {e}");
+    assert_eq!(e.trim().lines().count(), 1, "{what}: {e}");
+    assert!(!e.contains("panicked"), "{what}: {e}");
+    for f in frags {
+        assert!(e.contains(f), "{what}: '{}' lacks '{f}'", e.trim());
+    }
+}
+
+/// The names in `dir`, sorted.
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    v.sort();
+    v
+}
+
+fn mkfifo(p: &Path) {
+    let s = Command::new("mkfifo").arg(p).status().expect("mkfifo");
+    assert!(s.success());
+}
+
+fn is_fifo(p: &Path) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_fifo())
+}
+
+/// `sweep` in `cwd` under a file-size limit of one 512-byte block, with SIGXFSZ ignored: a write
+/// past it fails with EFBIG as on a full disk.
+fn sweep_with_tiny_file_limit(args: &[&str], cwd: &Path) -> Output {
+    let mut script = String::from("trap '' XFSZ; ulimit -f 1; exec \"$0\"");
+    for i in 1..=args.len() {
+        script.push_str(&format!(" \"${{{i}}}\""));
+    }
+    Command::new("sh")
+        .arg("-c")
+        .arg(script)
+        .arg(env!("CARGO_BIN_EXE_sweep"))
+        .args(args)
+        .current_dir(cwd)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .expect("run sweep under sh")
+}
+
+#[test]
+fn an_output_path_that_is_not_a_regular_file_is_refused_and_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let fifo = dir.join("bode.csv");
+    mkfifo(&fifo);
+    let o = sweep(&["model", "--bode", fifo.to_str().unwrap()], dir);
+    refused(&o, "model --bode FIFO", &["bode.csv", "is a FIFO, not a regular file"]);
+    assert!(is_fifo(&fifo), "the FIFO was replaced");
+    let o = sweep(
+        &[
+            "model",
+            "--export",
+            fifo.to_str().unwrap(),
+            "--tip-mass",
+            "0.3",
+        ],
+        dir,
+    );
+    refused(&o, "model --export FIFO", &["bode.csv", "FIFO"]);
+    assert!(is_fifo(&fifo));
+    // A link to a regular file is written through: the link stays, its target gets the table.
+    let target = dir.join("target.csv");
+    std::fs::write(&target, "old").unwrap();
+    let link = dir.join("link.csv");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let o = sweep(&["model", "--bode", link.to_str().unwrap()], dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert!(std::fs::read_to_string(&target).unwrap().len() > 1000);
+    // A link to nothing is refused.
+    let dangling = dir.join("dangling.csv");
+    std::os::unix::fs::symlink(dir.join("nowhere"), &dangling).unwrap();
+    let o = sweep(&["model", "--bode", dangling.to_str().unwrap()], dir);
+    refused(&o, "dangling link", &["dangling.csv", "a link to nothing"]);
+    assert_eq!(
+        names(dir),
+        ["bode.csv", "dangling.csv", "link.csv", "target.csv"]
+    );
+}
+
+#[test]
+fn a_result_file_name_taken_by_a_fifo_is_not_replaced() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("res");
+    std::fs::create_dir(&out).unwrap();
+    mkfifo(&out.join("envelope.csv"));
+    let o = sweep(
+        &[
+            "--hgust", "8", "--cases", "450g", "--t-gust", "3", "--duration", "4.5", "--backend",
+            "cpu", "--quiet", "--out", "res",
+        ],
+        tmp.path(),
+    );
+    assert_ne!(o.status.code(), Some(0));
+    assert!(stderr(&o).contains("envelope.csv"), "{}", stderr(&o));
+    assert!(is_fifo(&out.join("envelope.csv")));
+    assert_eq!(names(&out), ["envelope.csv"]);
+}
+
+#[test]
+fn a_single_file_write_that_fails_leaves_no_temporary_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let o = sweep_with_tiny_file_limit(&["model", "--bode", "bode.csv"], dir);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("cannot write bode.csv"), "{e}");
+    assert!(names(dir).is_empty(), "left {:?}", names(dir));
+    // What was there stays.
+    std::fs::write(dir.join("bode.csv"), "old").unwrap();
+    let o = sweep_with_tiny_file_limit(&["model", "--bode", "bode.csv"], dir);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(names(dir), ["bode.csv"]);
+    assert_eq!(std::fs::read_to_string(dir.join("bode.csv")).unwrap(), "old");
+}
