@@ -211,6 +211,29 @@ mod tests {
     }
 
     #[test]
+    fn output_targets_resolve_links_and_refuse_what_is_not_a_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let new = dir.path().join("new.csv");
+        assert_eq!(output_target(&new).unwrap(), Target::File(new.clone()));
+        assert_eq!(
+            output_target(Path::new("/dev/stdout")).unwrap(),
+            Target::Stdout
+        );
+        std::fs::write(&new, b"x").unwrap();
+        let link = dir.path().join("link.csv");
+        std::os::unix::fs::symlink(&new, &link).unwrap();
+        let real = std::fs::canonicalize(&new).unwrap();
+        assert_eq!(output_target(&link).unwrap(), Target::File(real));
+        let e = output_target(dir.path()).unwrap_err().to_string();
+        assert!(e.ends_with("it exists and is a directory, not a regular file"), "{e}");
+        let e = write_set_atomic(dir.path(), &[("a.csv", b"1"), ("link.csv", b"2")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("link.csv: it exists and is a symbolic link"), "{e}");
+        assert!(!dir.path().join("a.csv").exists());
+    }
+
+    #[test]
     fn a_failed_set_keeps_what_was_there() {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("a.csv"), b"old").unwrap();
