@@ -624,6 +624,18 @@ fn envelopes(
         .collect())
 }
 
+/// Refuses a bundle the tuning cannot run on: one without model detection filters (nothing to
+/// tune) or without GLA controllers (mmac cannot run).
+pub fn check_tunable(bundle: &Bundle) -> Result<(), String> {
+    if !bundle.has_mdfs() {
+        return Err("the bundle has no model detection filters: nothing to tune".into());
+    }
+    if !bundle.has_controllers() {
+        return Err("the bundle has no GLA controllers: mmac cannot run".into());
+    }
+    Ok(())
+}
+
 /// Sweeps every candidate. Among those whose noise-free mmac envelope is, for every condition, at
 /// most [`TuneOptions::envelope_margin`] above the bundle's own setting's, the chosen one detects
 /// every design case up to the largest noise factor (95 % correct, at most 5 switches), then every
@@ -635,12 +647,7 @@ pub fn tune(
     opts: &TuneOptions,
     progress: &dyn Fn(usize, usize),
 ) -> Result<TuneResult, String> {
-    if !bundle.has_mdfs() {
-        return Err("the bundle has no model detection filters: nothing to tune".into());
-    }
-    if !bundle.has_controllers() {
-        return Err("the bundle has no GLA controllers: mmac cannot run".into());
-    }
+    check_tunable(bundle)?;
     if opts.seeds == 0 || opts.noise_factors.is_empty() || opts.hgusts_m.is_empty() {
         return Err("tuning needs at least one seed, one noise factor and one gust length".into());
     }

@@ -7,8 +7,9 @@ mod common;
 
 use common::bin::sweep;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::time::{Duration, Instant};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
@@ -43,6 +44,15 @@ fn mkfifo(p: &Path) {
 fn is_fifo(p: &Path) -> bool {
     use std::os::unix::fs::FileTypeExt;
     std::fs::symlink_metadata(p).is_ok_and(|m| m.file_type().is_fifo())
+}
+
+fn reference_json() -> serde_json::Value {
+    serde_json::from_str(gustsweep::synth::REFERENCE_BUNDLE_JSON).unwrap()
+}
+
+fn write_json(p: &Path, v: &serde_json::Value) -> PathBuf {
+    std::fs::write(p, v.to_string()).unwrap();
+    p.to_path_buf()
 }
 
 /// `sweep` in `cwd` under a file-size limit of one 512-byte block, with SIGXFSZ ignored: a write
@@ -142,4 +152,50 @@ fn a_single_file_write_that_fails_leaves_no_temporary_file() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert_eq!(names(dir), ["bode.csv"]);
     assert_eq!(std::fs::read_to_string(dir.join("bode.csv")).unwrap(), "old");
+}
+
+#[test]
+fn output_paths_are_checked_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let fx = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/import");
+    let map = fx.join("export300_v5.toml");
+    std::fs::create_dir(dir.join("adir")).unwrap();
+    for (out, frag) in [("missing/b.json", "missing"), ("adir", "adir")] {
+        let o = sweep(
+            &["import", "--map", map.to_str().unwrap(), "--out", out],
+            dir,
+        );
+        refused(&o, &format!("import --out {out}"), &[frag]);
+        assert!(!stderr(&o).contains(".tmp-"), "{}", stderr(&o));
+    }
+    // tune: refused at once, before the tuning runs or writes tuning.csv.
+    for (out, frag) in [("missing/b.json", "missing"), ("adir", "adir")] {
+        let t0 = Instant::now();
+        let o = sweep(
+            &["tune", "--quick", "--out", "t", "--write-bundle", out],
+            dir,
+        );
+        refused(&o, &format!("tune --write-bundle {out}"), &[frag]);
+        assert!(t0.elapsed() < Duration::from_secs(30));
+        assert!(!dir.join("t").exists());
+    }
+    assert_eq!(names(dir), ["adir"]);
+    assert!(names(&dir.join("adir")).is_empty());
+}
+
+#[test]
+fn tune_refuses_a_bundle_without_mdfs_before_printing_anything_else() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut v = reference_json();
+    for c in v["cases"].as_array_mut().unwrap() {
+        c.as_object_mut().unwrap().remove("mdf");
+    }
+    let b = write_json(&tmp.path().join("no_mdf.json"), &v);
+    let o = sweep(
+        &["tune", "--quick", "--model", b.to_str().unwrap(), "--out", "t"],
+        tmp.path(),
+    );
+    refused(&o, "tune without MDFs", &["no model detection filters"]);
+    assert!(!tmp.path().join("t").exists());
 }

@@ -5,7 +5,7 @@
 use super::common::CliError;
 use crate::import;
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Arguments of `sweep import`.
 #[derive(Args, Debug)]
@@ -34,8 +34,8 @@ pub fn run(a: &ImportArgs) -> Result<(), CliError> {
             "sweep import needs --map FILE --out BUNDLE.json, or --inspect FILE",
         ));
     };
+    super::common::check_file_writable(out)?;
     let bundle = import::build::import(map_file).map_err(CliError::bad)?;
-    super::common::check_writable(out.parent().unwrap_or(Path::new(".")))?;
     bundle.save(out).map_err(CliError::runtime)?;
     let p = &bundle.cases[0].plant;
     eprintln!(

@@ -1,7 +1,7 @@
 //! `sweep tune`: automated tuning of the model detection (evaluator, switching, residual
 //! normalisation) on the engine with sensor noise, in closed loop (`crate::tune`).
 
-use super::common::{check_writable, load_bundle, worker_threads, CliError};
+use super::common::{check_file_writable, check_writable, load_bundle, worker_threads, CliError};
 use crate::scenario;
 use crate::tune::{tune, TuneOptions};
 use clap::Args;
@@ -56,6 +56,7 @@ pub struct TuneArgs {
 /// Runs `sweep tune`.
 pub fn run(a: &TuneArgs) -> Result<(), CliError> {
     let (bundle, _) = load_bundle(&a.model)?;
+    crate::tune::check_tunable(&bundle).map_err(CliError::bad)?;
     let threads = worker_threads(a.threads, true)?;
     let mut opts = TuneOptions::defaults(threads);
     if a.seeds == 0 {
@@ -122,6 +123,9 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
         opts.exc_u_ail_rad.truncate(1);
     }
     check_writable(&a.out)?;
+    if let Some(p) = &a.write_bundle {
+        check_file_writable(p)?;
+    }
     let n = opts.candidates(&bundle).len();
     eprintln!(
         "tuning the detection: {n} candidates x {} noise factors x {} mass conditions x {} seeds (mmac, closed loop)",
