@@ -161,6 +161,7 @@ impl Plan {
         shard: Option<Shard>,
         histories: Vec<usize>,
     ) -> Result<Plan, Error> {
+        scenario::check_grid_size(&spec, shard.as_ref().map_or(1, |s| s.n)).map_err(Error::bad)?;
         let mut scenarios = scenario::expand(&spec, bundle.airspeed_mps);
         // Every scenario runs open loop (the reference for the reduction) and under every mode.
         let modes = spec.run_modes();

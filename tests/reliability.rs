@@ -199,3 +199,55 @@ fn tune_refuses_a_bundle_without_mdfs_before_printing_anything_else() {
     refused(&o, "tune without MDFs", &["no model detection filters"]);
     assert!(!tmp.path().join("t").exists());
 }
+
+#[test]
+fn absurd_grid_sizes_get_the_budget_message_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    std::fs::write(
+        dir.join("seeds.toml"),
+        "noise = \"typical\"\nseeds = 1000000000\n",
+    )
+    .unwrap();
+    // 100,000 H x 10,000 amplitudes x 3 cases.
+    std::fs::write(
+        dir.join("big.toml"),
+        "hgust_m = \"4..20:100000\"\namplitude = \"1..2:10000\"\ncases = \"all\"\n",
+    )
+    .unwrap();
+    let cases: [&[&str]; 5] = [
+        &["--noise", "typical", "--seeds", "4294967295"],
+        &["--turbulence", "sigma=1", "--seeds", "100000000"],
+        &["--scenario", "seeds.toml"],
+        &["--scenario", "big.toml"],
+        &["--scenario", "big.toml", "--shard", "1/1000"],
+    ];
+    for args in cases {
+        let mut a = args.to_vec();
+        a.extend(["--quiet", "--backend", "cpu", "--out", "res"]);
+        let t0 = Instant::now();
+        let o = sweep(&a, dir);
+        refused(&o, &format!("{args:?}"), &["grid too large for memory"]);
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "{args:?} took {:?}",
+            t0.elapsed()
+        );
+        assert!(!dir.join("res").exists());
+    }
+    // 100,000 distinct gust lengths are checked at once (no pairwise comparison of the axis).
+    let t0 = Instant::now();
+    let o = sweep(
+        &[
+            "--hgust", "4..20:100000", "--amplitude", "1..2:100", "--quiet", "--out", "res",
+        ],
+        dir,
+    );
+    refused(&o, "--hgust 4..20:100000", &["grid too large for memory"]);
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+    let o = sweep(
+        &["model", "--flutter", "--v-steps", "1000000000"],
+        dir,
+    );
+    refused(&o, "--v-steps", &["--v-steps 1000000000", "10000"]);
+}

@@ -250,7 +250,15 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             Some(_) => over.dt_s = Some(pdt),
         }
     }
+    let shard = a
+        .shard
+        .as_deref()
+        .map(scenario::parse_shard)
+        .transpose()
+        .map_err(CliError::bad)?;
     let spec = over.build(labels.len(), defaults);
+    // The size first: the checks of the axes' entries take time on a grid far too large to run.
+    scenario::check_grid_size(&spec, shard.as_ref().map_or(1, |s| s.n)).map_err(CliError::bad)?;
     spec.validate().map_err(CliError::bad)?;
     spec.check_timing(bundle.airspeed_mps)
         .map_err(CliError::bad)?;
@@ -261,12 +269,6 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             spec.env.seeds
         );
     }
-    let shard = a
-        .shard
-        .as_deref()
-        .map(scenario::parse_shard)
-        .transpose()
-        .map_err(CliError::bad)?;
     let histories = match &a.histories {
         None => Vec::new(),
         Some(s) => s

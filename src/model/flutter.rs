@@ -30,6 +30,10 @@ pub struct FlutterOptions {
 }
 
 impl FlutterOptions {
+    /// Most airspeeds of a sweep: each is an eigenvalue problem of the full plant, so a larger
+    /// count only runs for hours.
+    pub const MAX_SPEEDS: usize = 10_000;
+
     /// `n` equally spaced speeds from `v_min` to `v_max` [m/s] at tip mass `tip_mass_kg` [kg].
     pub fn range(v_min_mps: f64, v_max_mps: f64, n: usize, tip_mass_kg: f64) -> Self {
         let n = n.max(2);

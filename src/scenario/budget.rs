@@ -2,6 +2,8 @@
 //! against.
 
 use super::error::ScenarioError;
+use super::grid::Scenario;
+use super::spec::SweepSpec;
 
 /// Default memory limit for one run [bytes] (8 GiB); see [`check_memory`].
 pub const DEFAULT_MEMORY_LIMIT_BYTES: u64 = 8 << 30;
@@ -57,6 +59,32 @@ pub fn check_memory(g: &GridSize, limit_bytes: u64) -> Result<u64, ScenarioError
         });
     }
     Ok(e)
+}
+
+/// Refuses a grid too large for the memory budget before anything of it is made or checked
+/// entry by entry: the expanded grid of every scenario (which a shard expands too, to hash it)
+/// and, for this shard (1 of `shard_n`), the fixed share of every run in
+/// [`estimate_memory_bytes`]. A lower bound of the full estimate that the plan checks once the
+/// runs exist, so what passes here may still be refused there.
+pub fn check_grid_size(spec: &SweepSpec, shard_n: usize) -> Result<(), ScenarioError> {
+    let scenarios = spec.n_scenarios();
+    let runs = scenarios
+        .saturating_mul(spec.run_modes().len() as u128)
+        .div_ceil(shard_n.max(1) as u128);
+    let runs_bytes = estimate_memory_bytes(&GridSize {
+        n_runs: usize::try_from(runs).unwrap_or(usize::MAX),
+        ..GridSize::default()
+    });
+    let grid_bytes = u64::try_from(scenarios.saturating_mul(std::mem::size_of::<Scenario>() as u128))
+        .unwrap_or(u64::MAX);
+    let estimated_bytes = runs_bytes.saturating_add(grid_bytes);
+    if estimated_bytes > DEFAULT_MEMORY_LIMIT_BYTES {
+        return Err(ScenarioError::TooLarge {
+            estimated_bytes,
+            limit_bytes: DEFAULT_MEMORY_LIMIT_BYTES,
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -109,6 +109,21 @@ impl Environment {
         out
     }
 
+    /// Number of [`Environment::combinations`], counted without making them (saturating).
+    pub fn n_combinations(&self) -> u128 {
+        let mut n = 0u128;
+        for &(sigma, _) in &self.turbulence {
+            for &f in &self.noise_factors {
+                n = n.saturating_add(if f == 0.0 && sigma == 0.0 {
+                    1
+                } else {
+                    u128::from(self.seeds)
+                });
+            }
+        }
+        n
+    }
+
     /// Checks the axes; errors name the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         if self.seeds == 0 {

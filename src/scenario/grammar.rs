@@ -5,7 +5,9 @@
 
 use super::axes::{mass_label, AmplitudeSpec, ControllerMode, MassTrajectory, MAX_TIP_MASS_KG};
 use super::error::{parse_err, ScenarioError};
-use super::tokens::{close, fmt_num, linspace, number, parse_angle_value, parse_seconds};
+use super::tokens::{
+    first_close_pair, fmt_num, linspace, number, parse_angle_value, parse_seconds,
+};
 use crate::gust;
 
 /// Number of values of `a..b` without an explicit count: the paper's ten gusts (Fig. 14).
@@ -76,13 +78,11 @@ pub fn parse_range(s: &str, what: &str) -> Result<Vec<f64>, ScenarioError> {
             }
         }
     }
-    for (i, &v) in out.iter().enumerate() {
-        if v <= 0.0 {
-            return Err(err(format!("values must be positive, got {v}")));
-        }
-        if out[..i].iter().any(|&u| close(u, v)) {
-            return Err(err(format!("value {v} appears twice")));
-        }
+    if let Some(&v) = out.iter().find(|&&v| v <= 0.0) {
+        return Err(err(format!("values must be positive, got {v}")));
+    }
+    if let Some(i) = first_close_pair(&out) {
+        return Err(err(format!("value {} appears twice", out[i])));
     }
     Ok(out)
 }
@@ -322,6 +322,7 @@ pub(super) fn parse_amplitudes_as(
         ));
     }
     let mut out: Vec<AmplitudeSpec> = Vec::new();
+    let mut labels = std::collections::HashSet::new();
     for item in s.split(',') {
         let it = item.trim();
         let lower = it.to_ascii_lowercase();
@@ -375,7 +376,7 @@ pub(super) fn parse_amplitudes_as(
         };
         for a in new {
             a.check().map_err(|r| parse_err(what, s, r))?;
-            if out.iter().any(|b| b.label() == a.label()) {
+            if !labels.insert(a.label()) {
                 return Err(parse_err(
                     what,
                     s,

@@ -30,7 +30,9 @@ pub use axes::{
     mass_label, nearest_case, ActuatorLimits, AmplitudeSpec, ControllerMode, Excitation,
     MassTrajectory, MAX_TIP_MASS_KG,
 };
-pub use budget::{check_memory, estimate_memory_bytes, GridSize, DEFAULT_MEMORY_LIMIT_BYTES};
+pub use budget::{
+    check_grid_size, check_memory, estimate_memory_bytes, GridSize, DEFAULT_MEMORY_LIMIT_BYTES,
+};
 pub use bundle_check::{check_modes_available, default_controllers};
 pub use environment::{
     load_noise_file, parse_noise, parse_noise_in, parse_seeds, parse_turbulence, typical_noise,

@@ -8,7 +8,7 @@ use super::axes::{
 use super::environment::Environment;
 use super::error::{field_err, ScenarioError};
 use super::grammar::DEFAULT_RANGE_COUNT;
-use super::tokens::{close, linspace};
+use super::tokens::{first_close_pair, linspace};
 use crate::gust;
 
 /// Default gust start t_gust [s]: after the detection and switching transient (DESIGN.md §3).
@@ -82,6 +82,20 @@ impl SweepSpec {
         v
     }
 
+    /// Number of scenarios of the whole grid ([`expand`](super::expand)), counted without
+    /// expanding it (saturating).
+    pub fn n_scenarios(&self) -> u128 {
+        [
+            self.masses.len(),
+            self.amplitudes.len(),
+            self.hgust_m.len(),
+        ]
+        .iter()
+        .fold(self.env.n_combinations(), |n, &k| {
+            n.saturating_mul(k as u128)
+        })
+    }
+
     /// Checks every field on its own (no bundle, no airspeed); the error names the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         self.validate_hgust()?;
@@ -105,16 +119,19 @@ impl SweepSpec {
         if self.hgust_m.is_empty() {
             return Err(field_err("hgust_m", "no gust half-lengths"));
         }
-        for (i, &h) in self.hgust_m.iter().enumerate() {
+        for &h in &self.hgust_m {
             if !(h.is_finite() && h > 0.0) {
                 return Err(field_err(
                     "hgust_m",
                     format!("must be positive and finite, got {h} m"),
                 ));
             }
-            if self.hgust_m[..i].iter().any(|&g| close(g, h)) {
-                return Err(field_err("hgust_m", format!("{h} m appears twice")));
-            }
+        }
+        if let Some(i) = first_close_pair(&self.hgust_m) {
+            return Err(field_err(
+                "hgust_m",
+                format!("{} m appears twice", self.hgust_m[i]),
+            ));
         }
         Ok(())
     }
@@ -124,9 +141,10 @@ impl SweepSpec {
         if self.amplitudes.is_empty() {
             return Err(field_err("amplitudes", "no gust amplitudes"));
         }
-        for (i, a) in self.amplitudes.iter().enumerate() {
+        let mut labels = std::collections::HashSet::new();
+        for a in &self.amplitudes {
             a.check().map_err(|r| field_err("amplitudes", r))?;
-            if self.amplitudes[..i].iter().any(|b| b.label() == a.label()) {
+            if !labels.insert(a.label()) {
                 return Err(field_err(
                     "amplitudes",
                     format!("{} appears twice", a.label()),
