@@ -1,5 +1,6 @@
 //! Number formats of labels and result cells, in one place: labels that parse back to the value
-//! they name (`fmt_num`, `mass_label`), and shortest round-trip cells (`num`).
+//! they name (`fmt_num`, `mass_label`), and shortest round-trip cells (`num`); and the echo of a
+//! user's text in a message, cut when long (`clip`).
 
 /// Formats a number for labels: rounded to 1e-9 and printed in Rust's shortest round-trip form,
 /// so `0.05 * 100` prints `5` and labels parse back to the same value.
@@ -27,6 +28,20 @@ pub fn num(x: f64) -> String {
     }
 }
 
+/// Longest echo of a user's text in a message [characters]; see [`clip`].
+pub const MAX_ECHO_CHARS: usize = 80;
+
+/// A user's text as echoed in a one-line message: whole up to [`MAX_ECHO_CHARS`] characters,
+/// else its start, `...` and the count of characters left out (a 150,000-value list stays short).
+pub fn clip(s: &str) -> String {
+    let n = s.chars().count();
+    if n <= MAX_ECHO_CHARS {
+        return s.to_string();
+    }
+    let head: String = s.chars().take(MAX_ECHO_CHARS - 20).collect();
+    format!("{head}... ({} more characters)", n - (MAX_ECHO_CHARS - 20))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -40,5 +55,9 @@ mod tests {
         assert_eq!(num(0.0), "0");
         assert_eq!(num(2.5e-7), "2.5e-7");
         assert_eq!(num(123.25), "123.25");
+        assert_eq!(clip("4,8"), "4,8");
+        let long = "1,".repeat(75_000);
+        let c = clip(&long);
+        assert!(c.len() < 100 && c.ends_with("... (149940 more characters)"), "{c}");
     }
 }

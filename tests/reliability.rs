@@ -251,3 +251,46 @@ fn absurd_grid_sizes_get_the_budget_message_at_once() {
     );
     refused(&o, "--v-steps", &["--v-steps 1000000000", "10000"]);
 }
+
+#[test]
+fn usage_errors_and_negative_values_are_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cases: [(&[&str], &[&str]); 6] = [
+        (&["--bogus"], &["unexpected argument '--bogus'"]),
+        (&["--hgust"], &["a value is required for '--hgust"]),
+        (&["hinf"], &["required arguments were not provided", "--plant"]),
+        (&["model", "--tip-mass", "-1"], &["--tip-mass must be >= 0, got -1"]),
+        (&["model", "--v-steps", "-5"], &["--v-steps must be >= 0, got -5"]),
+        (&["--threads", "-1e300"], &["--threads must be >= 0, got -1e300"]),
+    ];
+    for (args, frags) in cases {
+        let o = sweep(args, tmp.path());
+        refused(&o, &format!("{args:?}"), frags);
+        assert!(!stderr(&o).contains("Usage:"), "{}", stderr(&o));
+    }
+    // Help still prints in full, on stdout, with exit code 0.
+    let o = sweep(&["model", "--help"], tmp.path());
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).lines().count() > 5);
+}
+
+#[test]
+fn long_echoes_are_cut() {
+    let tmp = tempfile::tempdir().unwrap();
+    // 60,000 values (an argument is at most 128 KiB).
+    let short = vec!["4"; 60_000].join(",");
+    let o = sweep(&["--hgust", &short, "--quiet"], tmp.path());
+    refused(&o, "60,000 values", &["--hgust", "appears twice", "more characters"]);
+    assert!(stderr(&o).len() < 400, "{} bytes", stderr(&o).len());
+    let list = vec!["4"; 150_000].join(",");
+    // A 150,000-value list in a scenario file: its value, and its line when the line is bad.
+    for (text, frag) in [
+        (format!("hgust_m = \"{list}\"\n"), "more than 100000 values"),
+        (format!("hgust_m = {list}\n"), "line 1, column 12"),
+    ] {
+        std::fs::write(tmp.path().join("s.toml"), text).unwrap();
+        let o = sweep(&["--scenario", "s.toml", "--quiet"], tmp.path());
+        refused(&o, frag, &["s.toml", frag, "more characters"]);
+        assert!(stderr(&o).len() < 400, "{} bytes", stderr(&o).len());
+    }
+}

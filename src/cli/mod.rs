@@ -61,16 +61,18 @@ enum Command {
 
 /// Runs the command line; returns the process exit code.
 pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
-    let cli = match Cli::try_parse_from(args) {
+    let args: Vec<OsString> = args.into_iter().collect();
+    let cli = match Cli::try_parse_from(&args) {
         Ok(c) => c,
-        Err(e) if e.use_stderr() && is_bad_value(e.kind()) => {
-            eprintln!("{}", one_line(&e.render().to_string()));
+        Err(e) if e.use_stderr() => {
+            let line = negative_value(&e, &args)
+                .unwrap_or_else(|| one_line(&e.render().to_string()));
+            eprintln!("{line}");
             return 2;
         }
         Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
-            return code;
+            return 0;
         }
     };
     let result = match cli.command {
@@ -93,19 +95,45 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     }
 }
 
-/// A value clap refused (an unknown `--mdf-design`, `--backend`, ...): reported on one line.
-fn is_bad_value(kind: clap::error::ErrorKind) -> bool {
-    use clap::error::ErrorKind;
-    matches!(kind, ErrorKind::InvalidValue | ErrorKind::ValueValidation)
+/// A negative number given to a flag that takes none (`--tip-mass -1`), which clap reports as an
+/// unexpected argument `-1`: the message names the flag and what it needs instead.
+fn negative_value(e: &clap::Error, args: &[OsString]) -> Option<String> {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() != ErrorKind::UnknownArgument {
+        return None;
+    }
+    let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg) else {
+        return None;
+    };
+    // clap names what it could not place, `-1` of `-1e300` too: the argument is the first that
+    // starts with it and is a negative number.
+    let negative = |a: &OsString| {
+        a.to_str()
+            .filter(|t| t.starts_with(arg.as_str()))
+            .and_then(|t| t.parse::<f64>().ok())
+            .filter(|x| *x < 0.0)
+    };
+    let i = args.iter().position(|a| negative(a).is_some())?;
+    let number = negative(&args[i])?;
+    let flag = args[..i].last()?.to_str()?;
+    if !flag.starts_with("--") || flag.contains('=') {
+        return None;
+    }
+    Some(format!(
+        "error: {flag} must be >= 0, got {}",
+        crate::format::clip(&crate::format::num(number))
+    ))
 }
 
-/// clap's rendering of such an error (`error: invalid value 'x' for '--a <A>'`, the possible values
-/// on the next line, then a pointer to `--help`) joined into one line, the pointer left out.
+/// clap's rendering of an error (`error: invalid value 'x' for '--a <A>'`, the possible values
+/// or a tip on the next lines, the usage lines, then a pointer to `--help`) joined into one line,
+/// the usage and the pointer left out.
 fn one_line(rendered: &str) -> String {
     rendered
         .lines()
         .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.is_empty())
         .collect::<Vec<_>>()
         .join(" ")
 }
@@ -117,7 +145,6 @@ mod tests {
     #[test]
     fn an_unknown_value_enum_value_is_one_line_and_exit_2() {
         let e = Cli::try_parse_from(["sweep", "synth", "--mdf-design", "approximate"]).unwrap_err();
-        assert!(is_bad_value(e.kind()));
         let l = one_line(&e.render().to_string());
         assert!(!l.contains('\n'), "{l}");
         assert!(

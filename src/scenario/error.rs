@@ -67,7 +67,7 @@ const GIB: f64 = (1u64 << 30) as f64;
 pub(super) fn parse_err(what: &str, text: &str, reason: impl Into<String>) -> ScenarioError {
     ScenarioError::Parse {
         what: what.to_string(),
-        text: text.to_string(),
+        text: crate::format::clip(text),
         reason: reason.into(),
     }
 }

@@ -158,7 +158,7 @@ impl SweepFile {
             let message = match e.span() {
                 Some(sp) => {
                     let (l, c) = line_col(text, sp.start);
-                    let src = text.lines().nth(l - 1).unwrap_or("").trim();
+                    let src = crate::format::clip(text.lines().nth(l - 1).unwrap_or("").trim());
                     format!("line {l}, column {c} (`{src}`): {msg}")
                 }
                 None => msg,
