@@ -481,7 +481,7 @@ fn flexop_flutter_boundary() {
 
 #[test]
 fn bad_descriptions_give_one_clear_error() {
-    let cases: [(&str, &str, &str); 6] = [
+    let cases: [(&str, &str, &str); 10] = [
         ("static_margin = 0.15\n", "", "static_margin"),
         (
             "strips = 3\n",
@@ -504,6 +504,19 @@ fn bad_descriptions_give_one_clear_error() {
             "wing.y_m[2]",
         ),
         ("max_kg = 0.9", "max_kg = -0.9", "tip_mass.max_kg"),
+        ("strips = 3\n", "strips = 100000000\n", "tail.strips"),
+        (
+            "wing_zones = 7",
+            "wing_zones = 1000000000",
+            "gust.wing_zones",
+        ),
+        ("tail_zones = 2", "tail_zones = 4", "gust.tail_zones"),
+        // An aileron reaching 30 m on a 3.54 m half span.
+        (
+            "y_outer_m = 3.464",
+            "y_outer_m = 30.0",
+            "controls[0].y_outer_m",
+        ),
     ];
     for (from, to, field) in cases {
         let mut text = FLEXOP_TOML.replacen(from, to, 1);
@@ -514,7 +527,24 @@ fn bad_descriptions_give_one_clear_error() {
             .expect_err(field)
             .to_string();
         assert!(e.contains(field), "expected '{field}' in: {e}");
+        assert!(!e.contains('\n'), "more than one line: {e}");
     }
+    // A syntax error names the line and quotes it, on one line.
+    let text = FLEXOP_TOML.replacen("wing_zones = 7", "wing_zones = = 7", 1);
+    let e = Aircraft::from_toml_str(&text, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    let line = FLEXOP_TOML
+        .lines()
+        .position(|l| l.starts_with("wing_zones"))
+        .unwrap()
+        + 1;
+    assert!(
+        e.starts_with(&format!(
+            "aircraft description bad.toml: line {line}, column 14 (`wing_zones = = 7`): "
+        )) && !e.contains('\n'),
+        "{e}"
+    );
     let e = build_plant(&Aircraft::reference(), 0.95).unwrap_err();
     assert!(
         matches!(e, ModelError::TipMass { .. }) && e.to_string().contains("tip_mass"),

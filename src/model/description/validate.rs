@@ -4,6 +4,9 @@
 use super::{AircraftDescription, Configuration, Surface};
 use crate::model::ModelError;
 
+/// Most tail strips accepted.
+const MAX_TAIL_STRIPS: usize = 1000;
+
 fn bad(field: impl Into<String>, message: impl Into<String>) -> ModelError {
     ModelError::Invalid {
         field: field.into(),
@@ -133,6 +136,16 @@ pub(super) fn validate(d: &AircraftDescription) -> Result<(), ModelError> {
     finite("gust.zone1_x_m", d.gust.zone1_x_m)?;
     if d.gust.wing_zones == 0 {
         return Err(bad("gust.wing_zones", "must be at least 1"));
+    }
+    // Zones are bins over the strips (one per element); more bins than strips only adds empty ones.
+    if d.gust.wing_zones > ne {
+        return Err(bad(
+            "gust.wing_zones",
+            format!(
+                "must not exceed the {ne} wing strips (one per element of wing.y_m), got {}",
+                d.gust.wing_zones
+            ),
+        ));
     }
 
     match d.configuration {
@@ -315,11 +328,29 @@ fn validate_tail(d: &AircraftDescription) -> Result<(), ModelError> {
             if t.strips == 0 {
                 return Err(bad("tail.strips", "must be at least 1"));
             }
+            if t.strips > MAX_TAIL_STRIPS {
+                return Err(bad(
+                    "tail.strips",
+                    format!(
+                        "must be at most {MAX_TAIL_STRIPS} (every strip adds states to a dense plant), got {}",
+                        t.strips
+                    ),
+                ));
+            }
             finite("tail.downwash_point_height_m", t.downwash_point_height_m)?;
             if d.gust.tail_zones == 0 {
                 return Err(bad(
                     "gust.tail_zones",
                     "must be at least 1 when there is a tail",
+                ));
+            }
+            if d.gust.tail_zones > t.strips {
+                return Err(bad(
+                    "gust.tail_zones",
+                    format!(
+                        "must not exceed the {} tail strips (tail.strips), got {}",
+                        t.strips, d.gust.tail_zones
+                    ),
                 ));
             }
         }
@@ -375,6 +406,20 @@ fn validate_controls(d: &AircraftDescription) -> Result<(), ModelError> {
                 f("y_outer_m"),
                 format!(
                     "must exceed y_inner_m = {} m, got {} m",
+                    c.y_inner_m, c.y_outer_m
+                ),
+            ));
+        }
+        // The span the surface sits on: the wing's node stations, or the tail's projected semispan.
+        let (lo, hi, span) = match (c.surface, &d.tail) {
+            (Surface::Tail, Some(t)) => (0.0, t.projected_semispan_m, "tail.projected_semispan_m"),
+            _ => (d.wing.y_m[0], d.wing.y_m[d.wing.y_m.len() - 1], "wing.y_m"),
+        };
+        if c.y_inner_m < lo || c.y_outer_m > hi {
+            return Err(bad(
+                f(if c.y_inner_m < lo { "y_inner_m" } else { "y_outer_m" }),
+                format!(
+                    "the surface from {} to {} m must lie within the span {lo}..{hi} m ({span})",
                     c.y_inner_m, c.y_outer_m
                 ),
             ));
