@@ -294,3 +294,29 @@ fn long_echoes_are_cut() {
         assert!(stderr(&o).len() < 400, "{} bytes", stderr(&o).len());
     }
 }
+
+#[test]
+fn absurd_values_name_the_flag_and_the_limit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    std::fs::write(dir.join("nz.toml"), "std = 3\n").unwrap();
+    let cases: [(&[&str], &[&str]); 9] = [
+        (&["--t-gust", "1e308"], &["--duration / duration_s = 1e308 s", "at most 4294967293"]),
+        (&["--dt", "1e-12"], &["--dt / dt_s = 1e-12 s needs 18800000000000 steps"]),
+        (&["--duration", "1e12"], &["5" /* 5e14 steps */, "a run takes at most 4294967293"]),
+        (&["--turbulence", "sigma=1,L=1e-300"], &["--turbulence", "L must lie in 1..=100000 m, got 1e-300"]),
+        (&["--turbulence", "sigma=1,L=1e300"], &["L must lie in 1..=100000 m, got 1e300"]),
+        (&["--turbulence", "sigma=1e300"], &["sigma must be at most 1000 m/s, got 1e300"]),
+        (&["--amplitude", "1e300"], &["--amplitude", "at most 1000 m/s, got 1e300 m/s"]),
+        (&["--amplitude", "cs25:1e300"], &["U_ref must be at most 1000 m/s"]),
+        (&["--noise", "nz.toml"], &["noise-level file nz.toml"]),
+    ];
+    for (args, frags) in cases {
+        let mut a = args.to_vec();
+        a.extend(["--quiet", "--backend", "cpu", "--out", "res"]);
+        let o = sweep(&a, dir);
+        refused(&o, &format!("{args:?}"), frags);
+        assert!(stderr(&o).len() < 300, "{args:?}: {}", stderr(&o));
+        assert!(!dir.join("res").exists());
+    }
+}

@@ -4,6 +4,7 @@
 
 use super::error::{field_err, parse_err, ScenarioError};
 use super::tokens::{fmt_num, parse_angle_value, parse_seconds};
+use crate::format::num;
 use crate::gust;
 use crate::trajectory::{ramp_label, MassSpec};
 
@@ -174,6 +175,11 @@ impl ControllerMode {
 // ------------------------------------------------------------------------------------------------
 // Amplitudes, excitation, limits
 
+/// Largest gust velocity accepted (an amplitude, a CS-25 reference velocity, a turbulence
+/// intensity) [m/s]: three times the speed of sound, far beyond any gust, and small enough that
+/// the peaks and rms of a linear model stay finite.
+pub const MAX_GUST_MPS: f64 = 1000.0;
+
 /// Peak gust velocity U_gust,max of a scenario, possibly depending on H and the airspeed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum AmplitudeSpec {
@@ -216,7 +222,12 @@ impl AmplitudeSpec {
     pub(super) fn check(&self) -> Result<(), String> {
         match *self {
             AmplitudeSpec::Mps(u) if !(u.is_finite() && u >= 0.0) => Err(format!(
-                "amplitude must be positive (or 0 for turbulence alone), got {u} m/s"
+                "amplitude must be positive (or 0 for turbulence alone), got {} m/s",
+                num(u)
+            )),
+            AmplitudeSpec::Mps(u) if u > MAX_GUST_MPS => Err(format!(
+                "amplitude must be at most {MAX_GUST_MPS} m/s, got {} m/s",
+                num(u)
             )),
             AmplitudeSpec::FractionOfAirspeed(f) if !(f.is_finite() && f > 0.0 && f <= 1.0) => {
                 Err(format!(
@@ -227,8 +238,12 @@ impl AmplitudeSpec {
             AmplitudeSpec::Cs25 { u_ref_mps, .. }
                 if !(u_ref_mps.is_finite() && u_ref_mps > 0.0) =>
             {
-                Err(format!("cs25 U_ref must be positive, got {u_ref_mps} m/s"))
+                Err(format!("cs25 U_ref must be positive, got {} m/s", num(u_ref_mps)))
             }
+            AmplitudeSpec::Cs25 { u_ref_mps, .. } if u_ref_mps > MAX_GUST_MPS => Err(format!(
+                "cs25 U_ref must be at most {MAX_GUST_MPS} m/s, got {} m/s",
+                num(u_ref_mps)
+            )),
             AmplitudeSpec::Cs25 { f_g, .. } if !(f_g.is_finite() && f_g > 0.0 && f_g <= 1.0) => {
                 Err(format!("cs25 F_g must be in (0, 1], got {f_g}"))
             }

@@ -18,6 +18,35 @@ use std::path::Path;
 /// The CS-25 continuous-turbulence scale length L = 2,500 ft = 762 m (AMC 25.341(b)).
 pub const DEFAULT_SCALE_LENGTH_M: f64 = 762.0;
 
+/// Accepted turbulence scale lengths L [m]: the filter's poles lie at U/L, so a far shorter L
+/// (1e-300 m) makes them too fast for its real Schur form and a far longer one (1e300 m) puts
+/// them at 0, where its Lyapunov equation is singular; atmospheric scale lengths lie well
+/// inside (CS-25: 762 m).
+pub const SCALE_LENGTH_RANGE_M: (f64, f64) = (1.0, 1e5);
+
+/// The problem with a turbulence intensity sigma [m/s] and scale length L [m], if any.
+fn turbulence_problem(sigma: f64, l: f64) -> Option<String> {
+    use crate::format::num;
+    let (lo, hi) = SCALE_LENGTH_RANGE_M;
+    if !(sigma.is_finite() && sigma >= 0.0) {
+        return Some(format!("sigma must be >= 0 m/s, got {}", num(sigma)));
+    }
+    if sigma > super::axes::MAX_GUST_MPS {
+        return Some(format!(
+            "sigma must be at most {} m/s, got {}",
+            super::axes::MAX_GUST_MPS,
+            num(sigma)
+        ));
+    }
+    if !(l.is_finite() && (lo..=hi).contains(&l)) {
+        return Some(format!(
+            "scale length L must lie in {lo}..={hi} m, got {}",
+            num(l)
+        ));
+    }
+    None
+}
+
 /// Noise, turbulence and realisations of a sweep.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Environment {
@@ -138,17 +167,8 @@ impl Environment {
             }
         }
         for (i, &(s, l)) in self.turbulence.iter().enumerate() {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(field_err(
-                    "turbulence.sigma",
-                    format!("must be >= 0 m/s, got {s}"),
-                ));
-            }
-            if !(l.is_finite() && l > 0.0) {
-                return Err(field_err(
-                    "turbulence.L",
-                    format!("scale length must be > 0 m, got {l}"),
-                ));
+            if let Some(p) = turbulence_problem(s, l) {
+                return Err(field_err("turbulence", p));
             }
             if self.turbulence[..i].contains(&(s, l)) {
                 return Err(field_err(
@@ -264,11 +284,8 @@ pub fn parse_turbulence(s: &str, what: &str) -> Result<Vec<(f64, f64)>, Scenario
     let mut out = Vec::new();
     for &sg in &sigma {
         for &l in &scale {
-            if !(sg.is_finite() && sg >= 0.0) {
-                return Err(parse_err(what, s, format!("sigma {sg} must be >= 0 m/s")));
-            }
-            if !(l.is_finite() && l > 0.0) {
-                return Err(parse_err(what, s, format!("L {l} must be > 0 m")));
+            if let Some(p) = turbulence_problem(sg, l) {
+                return Err(parse_err(what, s, p));
             }
             out.push((sg, l));
         }
@@ -295,11 +312,11 @@ struct NoiseFile {
 /// A noise-level file: `bandwidth_hz = <Hz>` (optional, 0 = white) and a table `[std]` of output
 /// name = standard deviation (in the output's unit, per simulation sample).
 pub fn load_noise_file(path: &Path) -> Result<SensorNoise, ScenarioError> {
-    let file_err = |message: String| ScenarioError::File {
+    let file_err = |message: String| ScenarioError::NoiseFile {
         path: path.to_path_buf(),
         message,
     };
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::NoiseRead {
         path: path.to_path_buf(),
         source,
     })?;

@@ -60,6 +60,22 @@ pub enum ScenarioError {
         /// What is wrong, with the line or field.
         message: String,
     },
+    /// A noise-level file (`--noise FILE`) that cannot be read.
+    #[error("cannot read noise-level file {}: {source}", path.display())]
+    NoiseRead {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A noise-level file that is malformed or holds an invalid value.
+    #[error("noise-level file {}: {message}", path.display())]
+    NoiseFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the line or field.
+        message: String,
+    },
 }
 
 const GIB: f64 = (1u64 << 30) as f64;

@@ -9,6 +9,7 @@ use super::environment::Environment;
 use super::error::{field_err, ScenarioError};
 use super::grammar::DEFAULT_RANGE_COUNT;
 use super::tokens::{first_close_pair, linspace};
+use crate::format::num;
 use crate::gust;
 
 /// Default gust start t_gust [s]: after the detection and switching transient (DESIGN.md §3).
@@ -22,6 +23,10 @@ pub const DEFAULT_SETTLE_S: f64 = 3.0;
 
 /// Minimum number of integration steps across the shortest gust (2 H_min / U_inf / dt).
 pub const MIN_STEPS_PER_GUST: f64 = 20.0;
+
+/// Most integration steps of a run (`duration / dt`): the engine counts steps, the initial state
+/// included, in 32 bits.
+pub const MAX_STEPS: u64 = u32::MAX as u64 - 2;
 
 // ------------------------------------------------------------------------------------------------
 // The sweep specification
@@ -233,7 +238,7 @@ impl SweepSpec {
         if !(self.t_gust_s.is_finite() && self.t_gust_s >= 0.0) {
             return Err(field_err(
                 "t_gust_s",
-                format!("must be >= 0 s, got {}", self.t_gust_s),
+                format!("must be >= 0 s, got {}", num(self.t_gust_s)),
             ));
         }
         if !self.excitation.is_none() && self.excitation.t_step_s >= self.t_gust_s {
@@ -241,14 +246,15 @@ impl SweepSpec {
                 "excitation.t_step_s",
                 format!(
                     "the detection step at {} s must come before the gust at t_gust_s = {} s",
-                    self.excitation.t_step_s, self.t_gust_s
+                    num(self.excitation.t_step_s),
+                    num(self.t_gust_s)
                 ),
             ));
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
             return Err(field_err(
                 "dt_s",
-                format!("must be positive, got {} s", self.dt_s),
+                format!("must be positive, got {} s", num(self.dt_s)),
             ));
         }
         if let Some(d) = self.duration_s {
@@ -256,8 +262,9 @@ impl SweepSpec {
                 return Err(field_err(
                     "duration_s",
                     format!(
-                        "must be later than t_gust_s = {} s, got {d} s",
-                        self.t_gust_s
+                        "must be later than t_gust_s = {} s, got {} s",
+                        num(self.t_gust_s),
+                        num(d)
                     ),
                 ));
             }
@@ -327,7 +334,10 @@ impl SweepSpec {
             return Err(field_err(
                 "duration_s",
                 format!(
-                    "{d} s ends before the longest gust (H = {hmax} m) has passed at {t_end} s"
+                    "{} s ends before the longest gust (H = {} m) has passed at {} s",
+                    num(d),
+                    num(hmax),
+                    num(t_end)
                 ),
             ));
         }
@@ -337,9 +347,28 @@ impl SweepSpec {
             return Err(field_err(
                 "dt_s",
                 format!(
-                    "{} s is too coarse for the shortest gust (H = {hmin} m lasts {tg} s at {airspeed_mps} m/s): use dt <= {} s",
-                    self.dt_s,
-                    tg / MIN_STEPS_PER_GUST
+                    "{} s is too coarse for the shortest gust (H = {} m lasts {} s at {} m/s): use dt <= {} s",
+                    num(self.dt_s),
+                    num(hmin),
+                    num(tg),
+                    num(airspeed_mps),
+                    num(tg / MIN_STEPS_PER_GUST)
+                ),
+            ));
+        }
+        let steps = d / self.dt_s;
+        if steps > MAX_STEPS as f64 {
+            let needs = if steps.is_finite() {
+                format!("{} steps", num(steps.ceil()))
+            } else {
+                "more than 1e308 steps".to_string()
+            };
+            return Err(field_err(
+                "duration_s",
+                format!(
+                    "--duration / duration_s = {} s at --dt / dt_s = {} s needs {needs}; a run takes at most {MAX_STEPS}",
+                    num(d),
+                    num(self.dt_s),
                 ),
             ));
         }
