@@ -109,7 +109,108 @@ pub(crate) fn check_file_writable(path: &std::path::Path) -> Result<(), CliError
     check_writable(&dir)
 }
 
+/// Longest accepted wall-clock limit [s] (`--time-limit`): one week.
+pub const MAX_TIME_LIMIT_S: f64 = 7.0 * 24.0 * 3600.0;
+
+/// A wall-clock limit in seconds as a duration: positive and at most [`MAX_TIME_LIMIT_S`]
+/// (1e300 s does not fit a `Duration`); `flag` names the option in the error.
+pub fn time_limit(flag: &str, seconds: f64) -> Result<std::time::Duration, CliError> {
+    if !(seconds.is_finite() && seconds > 0.0 && seconds <= MAX_TIME_LIMIT_S) {
+        return Err(CliError::bad(format!(
+            "{flag} must be positive and at most {MAX_TIME_LIMIT_S} s (a week), got {}",
+            crate::format::num(seconds)
+        )));
+    }
+    Ok(std::time::Duration::from_secs_f64(seconds))
+}
+
+/// Refuses a generalised plant read from `path` (`sweep hinf --plant`) with a non-finite entry
+/// or one beyond [`MAX_ENTRY_MAGNITUDE`](crate::lti::MAX_ENTRY_MAGNITUDE), which overflows the
+/// norms of the synthesis; the error names the file, the matrix and the entry.
+pub fn check_plant_entries(
+    path: &std::path::Path,
+    matrices: &[(&str, &crate::lti::Mat)],
+) -> Result<(), CliError> {
+    crate::lti::check_entries(matrices)
+        .map_err(|e| CliError::bad(format!("{}: {e}", path.display())))
+}
+
+/// Refuses a controller order above the generalised plant's state count `plant_states`
+/// (`sweep hinf --order`): a controller of the plant's order is already full order, and each
+/// extra state only adds parameters (`--order 100000` asked for about 1e10).
+pub fn check_controller_order(order: usize, plant_states: usize) -> Result<(), CliError> {
+    if order > plant_states {
+        return Err(CliError::bad(format!(
+            "--order {order} exceeds the plant's {plant_states} states (a controller of the plant's order is already full order)"
+        )));
+    }
+    Ok(())
+}
+
 /// Writes `bytes` to a temporary name beside `path`, then renames it into place (`crate::io`).
 pub(crate) fn write_file_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), CliError> {
     crate::io::write_atomic(path, bytes).map_err(|e| CliError::runtime(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_limits_beyond_a_week_or_not_positive_are_refused() {
+        assert_eq!(
+            time_limit("--time-limit", 5.0).unwrap(),
+            std::time::Duration::from_secs(5)
+        );
+        assert!(time_limit("--time-limit", MAX_TIME_LIMIT_S).is_ok());
+        for bad in [
+            1e300,
+            f64::INFINITY,
+            f64::NAN,
+            0.0,
+            -1.0,
+            MAX_TIME_LIMIT_S * 1.01,
+        ] {
+            let e = time_limit("--time-limit", bad).unwrap_err();
+            assert_eq!(e.exit_code(), 2);
+            assert!(e
+                .message()
+                .starts_with("--time-limit must be positive and at most"));
+        }
+        assert!(time_limit("--time-limit", 1e300)
+            .unwrap_err()
+            .message()
+            .ends_with("got 1e300"));
+    }
+
+    #[test]
+    fn controller_orders_above_the_plant_order_are_refused() {
+        assert!(check_controller_order(0, 4).is_ok());
+        assert!(check_controller_order(4, 4).is_ok());
+        let e = check_controller_order(100_000, 4).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(
+            e.message()
+                .starts_with("--order 100000 exceeds the plant's 4 states"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn plant_entries_beyond_the_limit_name_the_file_and_matrix() {
+        let a = crate::lti::Mat::from_element(2, 2, -1.0);
+        let mut c1 = crate::lti::Mat::zeros(1, 2);
+        assert!(
+            check_plant_entries(std::path::Path::new("p.json"), &[("a", &a), ("c1", &c1)]).is_ok()
+        );
+        c1[(0, 1)] = 1e308;
+        let e = check_plant_entries(std::path::Path::new("p.json"), &[("a", &a), ("c1", &c1)])
+            .unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        assert!(
+            e.message()
+                .starts_with("p.json: matrix c1 entry (0, 1) (0-based row, column) is 1e308"),
+            "{e}"
+        );
+    }
 }

@@ -14,7 +14,10 @@ mod sweep;
 mod synth;
 mod tune;
 
-pub use common::{default_bundle, worker_threads, CliError};
+pub use common::{
+    check_controller_order, check_plant_entries, default_bundle, time_limit, worker_threads,
+    CliError, MAX_TIME_LIMIT_S,
+};
 pub use model::summary_text;
 pub use sweep::SweepArgs;
 
@@ -65,8 +68,8 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     let cli = match Cli::try_parse_from(&args) {
         Ok(c) => c,
         Err(e) if e.use_stderr() => {
-            let line = negative_value(&e, &args)
-                .unwrap_or_else(|| one_line(&e.render().to_string()));
+            let line =
+                negative_value(&e, &args).unwrap_or_else(|| one_line(&e.render().to_string()));
             eprintln!("{line}");
             return 2;
         }
