@@ -58,6 +58,9 @@ mod tests {
         assert_eq!(clip("4,8"), "4,8");
         let long = "1,".repeat(75_000);
         let c = clip(&long);
-        assert!(c.len() < 100 && c.ends_with("... (149940 more characters)"), "{c}");
+        assert!(
+            c.len() < 100 && c.ends_with("... (149940 more characters)"),
+            "{c}"
+        );
     }
 }

@@ -225,11 +225,17 @@ mod tests {
         let real = std::fs::canonicalize(&new).unwrap();
         assert_eq!(output_target(&link).unwrap(), Target::File(real));
         let e = output_target(dir.path()).unwrap_err().to_string();
-        assert!(e.ends_with("it exists and is a directory, not a regular file"), "{e}");
+        assert!(
+            e.ends_with("it exists and is a directory, not a regular file"),
+            "{e}"
+        );
         let e = write_set_atomic(dir.path(), &[("a.csv", b"1"), ("link.csv", b"2")])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("link.csv: it exists and is a symbolic link"), "{e}");
+        assert!(
+            e.contains("link.csv: it exists and is a symbolic link"),
+            "{e}"
+        );
         assert!(!dir.path().join("a.csv").exists());
     }
 

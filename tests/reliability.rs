@@ -80,7 +80,11 @@ fn an_output_path_that_is_not_a_regular_file_is_refused_and_kept() {
     let fifo = dir.join("bode.csv");
     mkfifo(&fifo);
     let o = sweep(&["model", "--bode", fifo.to_str().unwrap()], dir);
-    refused(&o, "model --bode FIFO", &["bode.csv", "is a FIFO, not a regular file"]);
+    refused(
+        &o,
+        "model --bode FIFO",
+        &["bode.csv", "is a FIFO, not a regular file"],
+    );
     assert!(is_fifo(&fifo), "the FIFO was replaced");
     let o = sweep(
         &[
@@ -125,8 +129,19 @@ fn a_result_file_name_taken_by_a_fifo_is_not_replaced() {
     mkfifo(&out.join("envelope.csv"));
     let o = sweep(
         &[
-            "--hgust", "8", "--cases", "450g", "--t-gust", "3", "--duration", "4.5", "--backend",
-            "cpu", "--quiet", "--out", "res",
+            "--hgust",
+            "8",
+            "--cases",
+            "450g",
+            "--t-gust",
+            "3",
+            "--duration",
+            "4.5",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--out",
+            "res",
         ],
         tmp.path(),
     );
@@ -151,7 +166,10 @@ fn a_single_file_write_that_fails_leaves_no_temporary_file() {
     let o = sweep_with_tiny_file_limit(&["model", "--bode", "bode.csv"], dir);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert_eq!(names(dir), ["bode.csv"]);
-    assert_eq!(std::fs::read_to_string(dir.join("bode.csv")).unwrap(), "old");
+    assert_eq!(
+        std::fs::read_to_string(dir.join("bode.csv")).unwrap(),
+        "old"
+    );
 }
 
 #[test]
@@ -193,7 +211,14 @@ fn tune_refuses_a_bundle_without_mdfs_before_printing_anything_else() {
     }
     let b = write_json(&tmp.path().join("no_mdf.json"), &v);
     let o = sweep(
-        &["tune", "--quick", "--model", b.to_str().unwrap(), "--out", "t"],
+        &[
+            "tune",
+            "--quick",
+            "--model",
+            b.to_str().unwrap(),
+            "--out",
+            "t",
+        ],
         tmp.path(),
     );
     refused(&o, "tune without MDFs", &["no model detection filters"]);
@@ -239,16 +264,19 @@ fn absurd_grid_sizes_get_the_budget_message_at_once() {
     let t0 = Instant::now();
     let o = sweep(
         &[
-            "--hgust", "4..20:100000", "--amplitude", "1..2:100", "--quiet", "--out", "res",
+            "--hgust",
+            "4..20:100000",
+            "--amplitude",
+            "1..2:100",
+            "--quiet",
+            "--out",
+            "res",
         ],
         dir,
     );
     refused(&o, "--hgust 4..20:100000", &["grid too large for memory"]);
     assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
-    let o = sweep(
-        &["model", "--flutter", "--v-steps", "1000000000"],
-        dir,
-    );
+    let o = sweep(&["model", "--flutter", "--v-steps", "1000000000"], dir);
     refused(&o, "--v-steps", &["--v-steps 1000000000", "10000"]);
 }
 
@@ -258,10 +286,22 @@ fn usage_errors_and_negative_values_are_one_line() {
     let cases: [(&[&str], &[&str]); 6] = [
         (&["--bogus"], &["unexpected argument '--bogus'"]),
         (&["--hgust"], &["a value is required for '--hgust"]),
-        (&["hinf"], &["required arguments were not provided", "--plant"]),
-        (&["model", "--tip-mass", "-1"], &["--tip-mass must be >= 0, got -1"]),
-        (&["model", "--v-steps", "-5"], &["--v-steps must be >= 0, got -5"]),
-        (&["--threads", "-1e300"], &["--threads must be >= 0, got -1e300"]),
+        (
+            &["hinf"],
+            &["required arguments were not provided", "--plant"],
+        ),
+        (
+            &["model", "--tip-mass", "-1"],
+            &["--tip-mass must be >= 0, got -1"],
+        ),
+        (
+            &["model", "--v-steps", "-5"],
+            &["--v-steps must be >= 0, got -5"],
+        ),
+        (
+            &["--threads", "-1e300"],
+            &["--threads must be >= 0, got -1e300"],
+        ),
     ];
     for (args, frags) in cases {
         let o = sweep(args, tmp.path());
@@ -280,7 +320,11 @@ fn long_echoes_are_cut() {
     // 60,000 values (an argument is at most 128 KiB).
     let short = vec!["4"; 60_000].join(",");
     let o = sweep(&["--hgust", &short, "--quiet"], tmp.path());
-    refused(&o, "60,000 values", &["--hgust", "appears twice", "more characters"]);
+    refused(
+        &o,
+        "60,000 values",
+        &["--hgust", "appears twice", "more characters"],
+    );
     assert!(stderr(&o).len() < 400, "{} bytes", stderr(&o).len());
     let list = vec!["4"; 150_000].join(",");
     // A 150,000-value list in a scenario file: its value, and its line when the line is bad.
@@ -301,14 +345,38 @@ fn absurd_values_name_the_flag_and_the_limit() {
     let dir = tmp.path();
     std::fs::write(dir.join("nz.toml"), "std = 3\n").unwrap();
     let cases: [(&[&str], &[&str]); 9] = [
-        (&["--t-gust", "1e308"], &["--duration / duration_s = 1e308 s", "at most 4294967293"]),
-        (&["--dt", "1e-12"], &["--dt / dt_s = 1e-12 s needs 18800000000000 steps"]),
-        (&["--duration", "1e12"], &["5" /* 5e14 steps */, "a run takes at most 4294967293"]),
-        (&["--turbulence", "sigma=1,L=1e-300"], &["--turbulence", "L must lie in 1..=100000 m, got 1e-300"]),
-        (&["--turbulence", "sigma=1,L=1e300"], &["L must lie in 1..=100000 m, got 1e300"]),
-        (&["--turbulence", "sigma=1e300"], &["sigma must be at most 1000 m/s, got 1e300"]),
-        (&["--amplitude", "1e300"], &["--amplitude", "at most 1000 m/s, got 1e300 m/s"]),
-        (&["--amplitude", "cs25:1e300"], &["U_ref must be at most 1000 m/s"]),
+        (
+            &["--t-gust", "1e308"],
+            &["--duration / duration_s = 1e308 s", "at most 4294967293"],
+        ),
+        (
+            &["--dt", "1e-12"],
+            &["--dt / dt_s = 1e-12 s needs 18800000000000 steps"],
+        ),
+        (
+            &["--duration", "1e12"],
+            &["5" /* 5e14 steps */, "a run takes at most 4294967293"],
+        ),
+        (
+            &["--turbulence", "sigma=1,L=1e-300"],
+            &["--turbulence", "L must lie in 1..=100000 m, got 1e-300"],
+        ),
+        (
+            &["--turbulence", "sigma=1,L=1e300"],
+            &["L must lie in 1..=100000 m, got 1e300"],
+        ),
+        (
+            &["--turbulence", "sigma=1e300"],
+            &["sigma must be at most 1000 m/s, got 1e300"],
+        ),
+        (
+            &["--amplitude", "1e300"],
+            &["--amplitude", "at most 1000 m/s, got 1e300 m/s"],
+        ),
+        (
+            &["--amplitude", "cs25:1e300"],
+            &["U_ref must be at most 1000 m/s"],
+        ),
         (&["--noise", "nz.toml"], &["noise-level file nz.toml"]),
     ];
     for (args, frags) in cases {

@@ -67,8 +67,7 @@ pub fn run(a: &ModelArgs) -> Result<(), CliError> {
     let tip_mass = a.tip_mass.unwrap_or(ac.description().tip_mass.basis_kg);
     ac.check_tip_mass(tip_mass)
         .map_err(|e| CliError::BadInput(e.to_string()))?;
-    if a.flutter && !(a.v_min > 0.0 && a.v_max > a.v_min && a.v_max.is_finite() && a.v_steps >= 2)
-    {
+    if a.flutter && !(a.v_min > 0.0 && a.v_max > a.v_min && a.v_max.is_finite() && a.v_steps >= 2) {
         return Err(CliError::BadInput(format!(
             "flutter sweep needs 0 < --v-min < --v-max (finite) and --v-steps >= 2 (got {} m/s, {} m/s, {})",
             crate::format::num(a.v_min),

@@ -699,7 +699,10 @@ mod tests {
         body.extend(el(MI_INT32, &int32s(&[2, 2])));
         body.extend(el(MI_INT8, b"L"));
         body.extend(el(MI_INT32, &int32s(&[1])));
-        let jc: Vec<u8> = [0i64, 0, last].iter().flat_map(|x| x.to_le_bytes()).collect();
+        let jc: Vec<u8> = [0i64, 0, last]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
         body.extend(el(MI_INT64, &jc));
         body
     }

@@ -238,7 +238,10 @@ impl AmplitudeSpec {
             AmplitudeSpec::Cs25 { u_ref_mps, .. }
                 if !(u_ref_mps.is_finite() && u_ref_mps > 0.0) =>
             {
-                Err(format!("cs25 U_ref must be positive, got {} m/s", num(u_ref_mps)))
+                Err(format!(
+                    "cs25 U_ref must be positive, got {} m/s",
+                    num(u_ref_mps)
+                ))
             }
             AmplitudeSpec::Cs25 { u_ref_mps, .. } if u_ref_mps > MAX_GUST_MPS => Err(format!(
                 "cs25 U_ref must be at most {MAX_GUST_MPS} m/s, got {} m/s",

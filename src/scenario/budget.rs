@@ -75,8 +75,9 @@ pub fn check_grid_size(spec: &SweepSpec, shard_n: usize) -> Result<(), ScenarioE
         n_runs: usize::try_from(runs).unwrap_or(usize::MAX),
         ..GridSize::default()
     });
-    let grid_bytes = u64::try_from(scenarios.saturating_mul(std::mem::size_of::<Scenario>() as u128))
-        .unwrap_or(u64::MAX);
+    let grid_bytes =
+        u64::try_from(scenarios.saturating_mul(std::mem::size_of::<Scenario>() as u128))
+            .unwrap_or(u64::MAX);
     let estimated_bytes = runs_bytes.saturating_add(grid_bytes);
     if estimated_bytes > DEFAULT_MEMORY_LIMIT_BYTES {
         return Err(ScenarioError::TooLarge {

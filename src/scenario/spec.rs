@@ -90,15 +90,11 @@ impl SweepSpec {
     /// Number of scenarios of the whole grid ([`expand`](super::expand)), counted without
     /// expanding it (saturating).
     pub fn n_scenarios(&self) -> u128 {
-        [
-            self.masses.len(),
-            self.amplitudes.len(),
-            self.hgust_m.len(),
-        ]
-        .iter()
-        .fold(self.env.n_combinations(), |n, &k| {
-            n.saturating_mul(k as u128)
-        })
+        [self.masses.len(), self.amplitudes.len(), self.hgust_m.len()]
+            .iter()
+            .fold(self.env.n_combinations(), |n, &k| {
+                n.saturating_mul(k as u128)
+            })
     }
 
     /// Checks every field on its own (no bundle, no airspeed); the error names the field.

@@ -417,7 +417,11 @@ fn validate_controls(d: &AircraftDescription) -> Result<(), ModelError> {
         };
         if c.y_inner_m < lo || c.y_outer_m > hi {
             return Err(bad(
-                f(if c.y_inner_m < lo { "y_inner_m" } else { "y_outer_m" }),
+                f(if c.y_inner_m < lo {
+                    "y_inner_m"
+                } else {
+                    "y_outer_m"
+                }),
                 format!(
                     "the surface from {} to {} m must lie within the span {lo}..{hi} m ({span})",
                     c.y_inner_m, c.y_outer_m
