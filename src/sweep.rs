@@ -365,8 +365,17 @@ impl Plan {
             let m = &run.mode;
             let o = &outputs[ri];
             let ol = &outputs[run.open_loop];
-            let peak = o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm);
-            let peak_ol = ol.wrbm_peak_pos_nm.max(ol.wrbm_peak_neg_nm);
+            // A diverged run was stopped: its peaks and rms are not figures of the scenario, so
+            // they are written NaN (as the envelope counts them), not the 0 of a run stopped early.
+            let figure = |r: &RunOutput, x: f64| {
+                if r.run_status() == RunStatus::Diverged {
+                    f64::NAN
+                } else {
+                    x
+                }
+            };
+            let peak = figure(o, o.wrbm_peak_pos_nm.max(o.wrbm_peak_neg_nm));
+            let peak_ol = figure(ol, ol.wrbm_peak_pos_nm.max(ol.wrbm_peak_neg_nm));
             let ok = o.run_status() == RunStatus::Ok && ol.run_status() == RunStatus::Ok;
             rows.push(ScenarioRow {
                 scenario: s.id,
@@ -377,8 +386,8 @@ impl Plan {
                 tip_mass_at_gust_kg: s.mass.tip_mass_at(t_gust, &case_kg),
                 controller: m.label(&labels),
                 wrbm_peak_nm: peak,
-                wrbm_peak_pos_nm: o.wrbm_peak_pos_nm,
-                wrbm_peak_neg_nm: -o.wrbm_peak_neg_nm,
+                wrbm_peak_pos_nm: figure(o, o.wrbm_peak_pos_nm),
+                wrbm_peak_neg_nm: figure(o, -o.wrbm_peak_neg_nm),
                 wrbm_peak_ol_nm: peak_ol,
                 reduction_pct: if ok && peak_ol > 0.0 {
                     100.0 * (1.0 - peak / peak_ol)
@@ -399,8 +408,8 @@ impl Plan {
                 noise_factor: s.env.noise_factor,
                 turb_sigma_mps: s.env.turb_sigma_mps,
                 turb_scale_m: s.env.turb_scale_m,
-                wrbm_rms_nm: o.wrbm_rms_nm,
-                wrbm_rms_ol_nm: ol.wrbm_rms_nm,
+                wrbm_rms_nm: figure(o, o.wrbm_rms_nm),
+                wrbm_rms_ol_nm: figure(ol, ol.wrbm_rms_nm),
                 wrbm_rms_psd_nm: self.psd_rms(s, m, &mut psd_cache),
             });
         }
@@ -574,5 +583,54 @@ impl Plan {
             scenario_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             n_flagged: rows.iter().filter(|r| r.status != RunStatus::Ok).count(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::batch::status;
+    use crate::scenario::MassTrajectory;
+
+    /// A diverged run's row carries NaN peaks and rms (the envelope's reading of it), not the
+    /// zeros of a run stopped before the gust; the other runs of its scenario keep their figures
+    /// and name the diverged open loop's peak NaN.
+    #[test]
+    fn diverged_rows_carry_nan_peaks() {
+        let bundle = crate::synth::reference_bundle().unwrap();
+        let mut spec = SweepSpec::defaults(bundle.cases.len(), vec![ControllerMode::Matched]);
+        spec.hgust_m = vec![8.0];
+        spec.masses = vec![MassTrajectory::Case(0)];
+        let plan = Plan::new(bundle, String::new(), spec, None, Vec::new()).unwrap();
+        let batches = plan.batches().unwrap();
+        assert_eq!(plan.runs.len(), 2);
+        let ok = RunOutput {
+            wrbm_peak_pos_nm: 200.0,
+            wrbm_peak_neg_nm: 150.0,
+            wrbm_rms_nm: 40.0,
+            status: status::OK,
+            ..RunOutput::default()
+        };
+        let diverged = RunOutput {
+            status: status::DIVERGED,
+            ..RunOutput::default()
+        };
+        let rows = plan.rows(&batches, &[ok, diverged]);
+        assert_eq!(rows[0].wrbm_peak_nm, 200.0);
+        assert_eq!(rows[1].status, RunStatus::Diverged);
+        for x in [
+            rows[1].wrbm_peak_nm,
+            rows[1].wrbm_peak_pos_nm,
+            rows[1].wrbm_peak_neg_nm,
+            rows[1].wrbm_rms_nm,
+            rows[1].reduction_pct,
+        ] {
+            assert!(x.is_nan(), "{:?}", rows[1]);
+        }
+        assert_eq!(rows[1].wrbm_peak_ol_nm, 200.0);
+        let rows = plan.rows(&batches, &[diverged, ok]);
+        assert!(rows[0].wrbm_peak_nm.is_nan() && rows[1].wrbm_peak_ol_nm.is_nan());
+        assert!(rows[1].wrbm_rms_ol_nm.is_nan() && rows[1].reduction_pct.is_nan());
+        assert_eq!(rows[1].wrbm_peak_nm, 200.0);
     }
 }
