@@ -457,3 +457,43 @@ fn tuning_finds_a_detection_that_survives_a_tenth_of_the_typical_noise() {
     assert!((e.u_ail_step_rad - best.candidate.exc_u_ail_rad).abs() < 1e-15);
     assert_eq!(gustsweep::tune::bundle_excitation(b).unwrap(), None);
 }
+
+/// Known answers of the counter-based noise, bit for bit, computed by an independent
+/// implementation of the documented algorithm (lowbias32 with multipliers 0x7feb352d,
+/// 0x846ca68b; the four counters chained with 0x9e3779b9, 0x85ebca6b, 0xc2b2ae35; Box-Muller on
+/// 24-bit uniforms): a change to any of them changes every realisation of every result.
+#[test]
+fn the_counter_based_noise_has_its_known_answers() {
+    use gustsweep::engine::noise::{gauss, hash, mix32};
+    for (x, want) in [
+        (0u32, 0u32),
+        (1, 0x6889_90c0),
+        (2, 0xd113_2181),
+        (0xdead_beef, 0xe628_c683),
+        (0xffff_ffff, 0x6768_824a),
+    ] {
+        assert_eq!(mix32(x), want, "mix32({x:#x})");
+    }
+    for ((seed, stream, k, j), want) in [
+        ((0u32, 0u32, 0u32, 0u32), 0x41f3_9e5eu32),
+        ((1, 0, 0, 0), 0x0b6c_72df),
+        ((7, 1, 10, 3), 0x28dc_42f3),
+        ((42, 2, 123_456, 7), 0x7ecc_448c),
+        ((0xffff_ffff, 0, 0xffff_ffff, 1), 0xa669_46bb),
+    ] {
+        assert_eq!(hash(seed, stream, k, j), want, "hash({seed}, {stream}, {k}, {j})");
+    }
+    // The first normals of seed 1 on the sensor stream, channel 0, steps 0..4.
+    let first: Vec<u64> = (0..4).map(|k| gauss(1, 0, k, 0).to_bits()).collect();
+    assert_eq!(
+        first,
+        [
+            0x4003_ed26_e232_de14,
+            0x3fe3_7da0_c38d_bd09,
+            0xbff2_380f_6af4_3aeb,
+            0x3fe3_3ac7_272e_afee
+        ]
+    );
+    assert_eq!(gauss(7, 1, 100, 0), 0.340_790_913_345_865_5);
+    assert_eq!(gauss(7, 1, 100, 2), -0.951_561_095_484_297_9);
+}
