@@ -707,6 +707,37 @@ mod tests {
         body
     }
 
+    /// A 2x3 double sparse matrix (column pointers over 3 columns, 2 rows): non-square, so rows
+    /// and columns cannot be confused.
+    #[test]
+    fn a_non_square_sparse_matrix_reads_into_place() {
+        let mut body = el(MI_UINT32, &int32s(&[i32::from(MX_SPARSE), 3]));
+        body.extend(el(MI_INT32, &int32s(&[2, 3])));
+        body.extend(el(MI_INT8, b"S"));
+        body.extend(el(MI_INT32, &int32s(&[0, 0, 1])));
+        body.extend(el(MI_INT32, &int32s(&[0, 1, 2, 3])));
+        let pr: Vec<u8> = [1.0f64, -2.0, 5.0]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        body.extend(el(MI_DOUBLE, &pr));
+        match &read(Path::new("t.mat"), &file_with(&body)).unwrap()[0].1 {
+            Value::Matrix(m) => {
+                assert_eq!((m.rows, m.cols), (2, 3));
+                assert_eq!(m.data, vec![1.0, -2.0, 0.0, 0.0, 0.0, 5.0]);
+            }
+            v => panic!("{v:?}"),
+        }
+        // A row index beyond the 2 rows is refused.
+        let mut bad = el(MI_UINT32, &int32s(&[i32::from(MX_SPARSE), 3]));
+        bad.extend(el(MI_INT32, &int32s(&[2, 3])));
+        bad.extend(el(MI_INT8, b"S"));
+        bad.extend(el(MI_INT32, &int32s(&[0, 0, 2])));
+        bad.extend(el(MI_INT32, &int32s(&[0, 1, 2, 3])));
+        bad.extend(el(MI_DOUBLE, &pr));
+        assert!(refused(&bad).contains("sparse row index 2 beyond 2 rows"));
+    }
+
     #[test]
     fn a_logical_sparse_matrix_claiming_huge_non_zeros_is_refused_not_allocated() {
         for last in [1i64 << 40, 1 << 61, i64::MAX] {
