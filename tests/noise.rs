@@ -481,7 +481,11 @@ fn the_counter_based_noise_has_its_known_answers() {
         ((42, 2, 123_456, 7), 0x7ecc_448c),
         ((0xffff_ffff, 0, 0xffff_ffff, 1), 0xa669_46bb),
     ] {
-        assert_eq!(hash(seed, stream, k, j), want, "hash({seed}, {stream}, {k}, {j})");
+        assert_eq!(
+            hash(seed, stream, k, j),
+            want,
+            "hash({seed}, {stream}, {k}, {j})"
+        );
     }
     // The first normals of seed 1 on the sensor stream, channel 0, steps 0..4.
     let first: Vec<u64> = (0..4).map(|k| gauss(1, 0, k, 0).to_bits()).collect();
@@ -496,4 +500,38 @@ fn the_counter_based_noise_has_its_known_answers() {
     );
     assert_eq!(gauss(7, 1, 100, 0), 0.340_790_913_345_865_5);
     assert_eq!(gauss(7, 1, 100, 2), -0.951_561_095_484_297_9);
+}
+
+/// The discrete von Karman filter driven by the engine's turbulence stream, from its stationary
+/// initial state, has the documented absolute output variance 0.962336 sigma^2 (the rational
+/// approximation's, 3.8 % below sigma^2): over 2,000,000 steps of 20 ms with L = 10 m at 50 m/s
+/// (0.2 s correlation time) the sample variance has a relative standard error near 0.3 %, so 1 %
+/// separates it from sigma^2 and from a filter gain off by 1 %.
+#[test]
+fn the_turbulence_filter_has_the_documented_variance() {
+    use gustsweep::engine::noise::{gauss, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
+    use gustsweep::turbulence::VonKarman;
+    let sigma = 1.5;
+    let f = VonKarman::new(sigma, 10.0)
+        .unwrap()
+        .discretise(50.0, 0.02)
+        .unwrap();
+    let n = 2_000_000u32;
+    let seed = 3;
+    let mut x = f.initial_state([0, 1, 2].map(|c| gauss(seed, STREAM_TURBULENCE_INIT, 0, c)));
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for k in 0..n {
+        let w = f.output(&x);
+        s1 += w;
+        s2 += w * w;
+        x = f.step(&x, [0, 1, 2].map(|c| gauss(seed, STREAM_TURBULENCE, k, c)));
+    }
+    let mean = s1 / f64::from(n);
+    let var = s2 / f64::from(n) - mean * mean;
+    let ratio = var / (sigma * sigma);
+    println!("sample variance / sigma^2 = {ratio:.5} (documented 0.962336)");
+    assert!(
+        (ratio - 0.962336).abs() < 0.01,
+        "variance / sigma^2 = {ratio}"
+    );
 }

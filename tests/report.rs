@@ -316,6 +316,38 @@ fn merged_shards_equal_the_unsharded_run() {
     assert!(e.contains("nowhere"), "{e}");
 }
 
+/// Shards merge only when their grid hashes agree; an empty hash (results written before the
+/// hash existed) is not compared.
+#[test]
+fn merge_compares_the_grid_hashes_of_the_shards() {
+    let g = grid(4);
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, k: usize, sha: &str| {
+        let d = dir.path().join(name);
+        let mut i = info(0, Some(format!("{k}/2")));
+        let part = shard(&g, k, 2).unwrap();
+        i.n_scenarios = part.len();
+        i.n_runs = 3 * part.len();
+        i.grid_sha256 = sha.to_string();
+        write_results(&d, &rows_for(&part), &i, &[]).unwrap();
+        d
+    };
+    let a1 = write("a1", 1, &"a".repeat(64));
+    let a2 = write("a2", 2, &"a".repeat(64));
+    let b2 = write("b2", 2, &"b".repeat(64));
+    let old2 = write("old2", 2, "");
+    let (rows, info) = merge(&[a1.clone(), a2]).unwrap();
+    assert_eq!(info.n_scenarios, g.len());
+    assert_eq!(info.grid_sha256, "a".repeat(64));
+    assert_eq!(rows.len(), 3 * g.len());
+    let e = merge(&[a1.clone(), b2]).unwrap_err().to_string();
+    assert!(
+        e.contains("different runs") && e.contains("grid_sha256 (the scenario grid)"),
+        "{e}"
+    );
+    assert!(merge(&[a1, old2]).is_ok());
+}
+
 #[test]
 fn bad_input_writes_nothing() {
     let g = grid(4);
