@@ -146,6 +146,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     })
 }
 
+/// Refuses the names of a set in `dir` ([`write_set_atomic`]) that anything but a regular file
+/// takes (a directory, a FIFO, a device, a link), so a command can check them before its work.
+pub fn check_set_names(dir: &Path, names: &[&str]) -> Result<(), WriteError> {
+    for name in names {
+        if let Ok(m) = std::fs::symlink_metadata(dir.join(name)) {
+            if !m.is_file() {
+                return Err(not_a_file(&dir.join(name), kind_of(m.file_type())));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Writes a set of files into `dir` (created if missing) as one step: a name taken by anything but
 /// a regular file (a directory, a FIFO, a link) is refused before anything is written; every file
 /// goes to its temporary name first, and only when all are written are they renamed into place; on any failure
@@ -156,13 +169,8 @@ pub fn write_set_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<Vec<PathB
         path: dir.to_path_buf(),
         source,
     })?;
-    for (name, _) in files {
-        if let Ok(m) = std::fs::symlink_metadata(dir.join(name)) {
-            if !m.is_file() {
-                return Err(not_a_file(&dir.join(name), kind_of(m.file_type())));
-            }
-        }
-    }
+    let names: Vec<&str> = files.iter().map(|(n, _)| *n).collect();
+    check_set_names(dir, &names)?;
     let mut written: Vec<(PathBuf, PathBuf)> = Vec::new();
     let cleanup = |w: &[(PathBuf, PathBuf)]| {
         for (tmp, _) in w {

@@ -145,10 +145,13 @@ fn a_result_file_name_taken_by_a_fifo_is_not_replaced() {
         ],
         tmp.path(),
     );
-    assert_ne!(o.status.code(), Some(0));
-    assert!(stderr(&o).contains("envelope.csv"), "{}", stderr(&o));
+    // Refused before the sweep runs, as bad input.
+    refused(&o, "sweep into a FIFO", &["envelope.csv", "is a FIFO"]);
     assert!(is_fifo(&out.join("envelope.csv")));
     assert_eq!(names(&out), ["envelope.csv"]);
+    let o = sweep(&["merge", "--out", "res", "res"], tmp.path());
+    refused(&o, "merge into a FIFO", &["envelope.csv", "is a FIFO"]);
+    assert!(is_fifo(&out.join("envelope.csv")));
 }
 
 #[test]

@@ -56,6 +56,22 @@ pub(crate) fn check_writable(dir: &std::path::Path) -> Result<(), CliError> {
     }
 }
 
+/// The files `report::write_results` writes (histories.csv only when asked for).
+pub(crate) const RESULT_FILES: &[&str] = &[
+    "scenarios.csv",
+    "envelope.csv",
+    "run.json",
+    "envelope.svg",
+    "histories.csv",
+];
+
+/// [`check_writable`] for a directory of result files named `names`: none of them may be taken
+/// by anything but a regular file (`crate::io::check_set_names`).
+pub(crate) fn check_result_dir(dir: &std::path::Path, names: &[&str]) -> Result<(), CliError> {
+    check_writable(dir)?;
+    crate::io::check_set_names(dir, names).map_err(CliError::bad)
+}
+
 /// Checks that directory `dir` exists or can be created (its nearest existing ancestor is writable).
 pub(crate) fn check_dir_creatable(dir: &std::path::Path) -> Result<(), CliError> {
     check_writable(dir)

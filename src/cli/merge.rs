@@ -1,6 +1,6 @@
 //! `sweep merge`: joins shard result directories and recomputes the envelopes.
 
-use super::common::{check_writable, CliError};
+use super::common::{check_result_dir, CliError, RESULT_FILES};
 use crate::report;
 use clap::Args;
 use std::path::PathBuf;
@@ -27,7 +27,7 @@ pub fn run(a: &MergeArgs) -> Result<(), CliError> {
     if a.check {
         return check(a);
     }
-    check_writable(&a.out)?;
+    check_result_dir(&a.out, RESULT_FILES)?;
     let (rows, info) = report::merge(&a.dirs).map_err(CliError::bad)?;
     let written = report::write_results(&a.out, &rows, &info, &[]).map_err(CliError::runtime)?;
     if !a.quiet {

@@ -1,7 +1,7 @@
 //! The main job: `sweep [--hgust ..] [--cases ..] ...` — arguments into a validated plan
 //! (`crate::sweep`), a progress bar while it runs, the result files and the summary.
 
-use super::common::{check_writable, load_bundle, worker_threads, CliError};
+use super::common::{check_result_dir, load_bundle, worker_threads, CliError, RESULT_FILES};
 use crate::engine::{BackendChoice, CpuBackend, Precision};
 use crate::report;
 use crate::scenario::{self, ControllerMode, SweepOverrides};
@@ -327,7 +327,7 @@ fn progress_thread(
 pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let p = plan(a)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results"));
-    check_writable(&out)?;
+    check_result_dir(&out, RESULT_FILES)?;
     let batches = p.batches()?;
     let threads = worker_threads(a.threads, a.quiet)?;
     let precision = a.precision.map_or(Precision::F64, Precision::from);

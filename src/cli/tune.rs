@@ -1,7 +1,7 @@
 //! `sweep tune`: automated tuning of the model detection (evaluator, switching, residual
 //! normalisation) on the engine with sensor noise, in closed loop (`crate::tune`).
 
-use super::common::{check_file_writable, check_writable, load_bundle, worker_threads, CliError};
+use super::common::{check_file_writable, check_result_dir, load_bundle, worker_threads, CliError};
 use crate::scenario;
 use crate::tune::{tune, TuneOptions};
 use clap::Args;
@@ -122,7 +122,7 @@ pub fn run(a: &TuneArgs) -> Result<(), CliError> {
         opts.omega0s = vec![1.0];
         opts.exc_u_ail_rad.truncate(1);
     }
-    check_writable(&a.out)?;
+    check_result_dir(&a.out, &["tuning.csv", "tuning_summary.txt"])?;
     if let Some(p) = &a.write_bundle {
         check_file_writable(p)?;
     }
