@@ -552,3 +552,66 @@ fn discrete_plants_run_at_their_own_sample_time() {
         "{e}"
     );
 }
+
+/// Peaks and rms count from the gust step: with a 10 deg detection step at 0.2 s, alone and with
+/// a tip-mass ramp from 450 g to 150 g over 0.2..0.8 s, before a gust at 1 s, the reported
+/// peaks and rms are those of `wrbm - wrbm(t_gust)` from the gust step on, taken from the run's
+/// own history, while the load moved before the gust by more than the gust's peak (so counting
+/// from the start would change them).
+#[test]
+fn peaks_and_rms_count_from_the_gust_step() {
+    let b = reference();
+    let settings = SimSettings {
+        exc_u_ail_rad: 10f64.to_radians(),
+        exc_t_s: 0.2,
+        ..no_excitation(2e-3, 3.0, 1.0)
+    };
+    let ramp = RunSpec {
+        mass: MassSpec {
+            from_kg: 0.45,
+            to_kg: 0.15,
+            t_start_s: 0.2,
+            duration_s: 0.6,
+        },
+        ..run(8.0, 0.45, RunMode::OpenLoop)
+    };
+    for (what, spec, sim) in [
+        (
+            "excitation",
+            run(8.0, 0.3, RunMode::OpenLoop),
+            settings.clone(),
+        ),
+        ("ramp", ramp, settings),
+    ] {
+        let batch = build_batch(b, &[spec], &sim).unwrap();
+        let res = CpuBackend::default().simulate::<f64>(&batch, &[0]).unwrap();
+        let (o, w) = (&res.outputs[0], &res.histories[0].wrbm_nm);
+        assert_eq!(o.status, status::OK, "{what}");
+        let kg = batch.runs[0].k_gust as usize;
+        assert!((res.histories[0].t_s[kg] - 1.0).abs() < 1e-9, "{what}");
+        let d: Vec<f64> = w[kg..].iter().map(|x| x - w[kg]).collect();
+        let pos = d.iter().copied().fold(0.0, f64::max);
+        let neg = d.iter().map(|x| -x).fold(0.0, f64::max);
+        let n = d.len() as f64;
+        let mean = d.iter().sum::<f64>() / n;
+        let rms = (d.iter().map(|x| x * x).sum::<f64>() / n - mean * mean).sqrt();
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
+        assert!(
+            close(o.wrbm_peak_pos_nm, pos) && close(o.wrbm_peak_neg_nm, neg),
+            "{what}: peaks {} {} vs {pos} {neg}",
+            o.wrbm_peak_pos_nm,
+            o.wrbm_peak_neg_nm
+        );
+        assert!(
+            close(o.wrbm_rms_nm, rms),
+            "{what}: rms {} vs {rms}",
+            o.wrbm_rms_nm
+        );
+        assert!(close(o.wrbm_at_gust_nm, w[kg]), "{what}");
+        let before = w[..kg].iter().map(|x| (x - w[0]).abs()).fold(0.0, f64::max);
+        assert!(
+            before > pos.max(neg),
+            "{what}: {before} before the gust vs peak {pos}"
+        );
+    }
+}
