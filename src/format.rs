@@ -3,8 +3,13 @@
 //! user's text in a message, cut when long (`clip`).
 
 /// Formats a number for labels: rounded to 1e-9 and printed in Rust's shortest round-trip form,
-/// so `0.05 * 100` prints `5` and labels parse back to the same value.
+/// so `0.05 * 100` prints `5` and labels parse back to the same value. From 1e15 on (where the
+/// rounding has nothing left to round, and `x * 1e9` overflows for the largest values) the
+/// exponent form is printed (`1e300`, not 301 digits or `inf`).
 pub fn fmt_num(x: f64) -> String {
+    if x.abs() >= 1e15 {
+        return format!("{x:e}");
+    }
     let r = (x * 1e9).round() / 1e9;
     if r == 0.0 {
         "0".to_string()
@@ -55,6 +60,10 @@ mod tests {
         assert_eq!(num(0.0), "0");
         assert_eq!(num(2.5e-7), "2.5e-7");
         assert_eq!(num(123.25), "123.25");
+        assert_eq!(fmt_num(1e300), "1e300");
+        assert_eq!(fmt_num(-2.5e15), "-2.5e15");
+        assert_eq!(fmt_num(f64::INFINITY), "inf");
+        assert_eq!(fmt_num(123456789.5), "123456789.5");
         assert_eq!(clip("4,8"), "4,8");
         let long = "1,".repeat(75_000);
         let c = clip(&long);
