@@ -391,3 +391,37 @@ fn absurd_values_name_the_flag_and_the_limit() {
         assert!(!dir.join("res").exists());
     }
 }
+
+/// One plant B entry of 1e300, in the case and its mass-grid twin (so the family check passes):
+/// every command that reads the bundle refuses it, naming the system, matrix and entry, instead
+/// of panicking in an SVD.
+#[test]
+fn a_bundle_with_a_huge_entry_is_refused_by_every_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut v = reference_json();
+    let m = v["cases"][0]["tip_mass_kg"].as_f64().unwrap();
+    v["cases"][0]["plant"]["b"][5][0] = serde_json::json!(1e300);
+    for g in v["mass_grid"].as_array_mut().unwrap() {
+        if (g["tip_mass_kg"].as_f64().unwrap() - m).abs() < 1e-9 {
+            g["plant"]["b"][5][0] = serde_json::json!(1e300);
+        }
+    }
+    let b = write_json(&tmp.path().join("huge.json"), &v);
+    let b = b.to_str().unwrap();
+    let frags = [
+        "huge.json",
+        "cases[0].plant: matrix b entry (5, 0)",
+        "is 1e300, beyond the largest accepted magnitude 1e30",
+    ];
+    let commands: [&[&str]; 4] = [
+        &["--model", b, "--quiet", "--out", "res"],
+        &["gla", "--model", b, "--out", "res", "--quiet"],
+        &["detect", "--gap", "--model", b, "--out", "res", "--quiet"],
+        &["synth", "--mdfs-for", b, "--out", "b.json", "--quiet"],
+    ];
+    for args in commands {
+        let o = sweep(args, tmp.path());
+        refused(&o, &format!("{args:?}"), &frags);
+        assert_eq!(names(tmp.path()), ["huge.json"], "{args:?}");
+    }
+}
