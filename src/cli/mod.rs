@@ -119,13 +119,35 @@ fn negative_value(e: &clap::Error, args: &[OsString]) -> Option<String> {
     let i = args.iter().position(|a| negative(a).is_some())?;
     let number = negative(&args[i])?;
     let flag = args[..i].last()?.to_str()?;
-    if !flag.starts_with("--") || flag.contains('=') {
+    if !flag.starts_with("--") || flag.contains('=') || !takes_a_number(&flag[2..]) {
         return None;
     }
     Some(format!(
         "error: {flag} must be >= 0, got {}",
         crate::format::clip(&crate::format::num(number))
     ))
+}
+
+/// Whether the option `--long` (of the main job or a subcommand) takes a number.
+fn takes_a_number(long: &str) -> bool {
+    use clap::CommandFactory;
+    use std::any::TypeId;
+    let numeric = [
+        TypeId::of::<f64>(),
+        TypeId::of::<usize>(),
+        TypeId::of::<u32>(),
+        TypeId::of::<u64>(),
+    ];
+    let cmd = Cli::command();
+    let found = std::iter::once(&cmd)
+        .chain(cmd.get_subcommands())
+        .flat_map(clap::Command::get_arguments)
+        .filter(|a| a.get_long() == Some(long))
+        .any(|a| {
+            let t = a.get_value_parser().type_id();
+            numeric.iter().any(|n| t == *n)
+        });
+    found
 }
 
 /// clap's rendering of an error (`error: invalid value 'x' for '--a <A>'`, the possible values
@@ -144,6 +166,26 @@ fn one_line(rendered: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A negative number to a numeric flag names the flag; to a path, clap's own line stays.
+    #[test]
+    fn negative_numbers_name_numeric_flags_only() {
+        let line = |a: &[&str]| {
+            let args: Vec<OsString> = a.iter().map(OsString::from).collect();
+            let e = Cli::try_parse_from(&args).unwrap_err();
+            negative_value(&e, &args)
+        };
+        assert_eq!(
+            line(&["sweep", "model", "--tip-mass", "-1"]).as_deref(),
+            Some("error: --tip-mass must be >= 0, got -1")
+        );
+        assert_eq!(
+            line(&["sweep", "--threads", "-2"]).as_deref(),
+            Some("error: --threads must be >= 0, got -2")
+        );
+        assert_eq!(line(&["sweep", "--out", "-1"]), None);
+        assert_eq!(line(&["sweep", "--bogus"]), None);
+    }
 
     #[test]
     fn an_unknown_value_enum_value_is_one_line_and_exit_2() {
