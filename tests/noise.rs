@@ -461,3 +461,81 @@ fn tuning_finds_a_detection_that_survives_a_tenth_of_the_typical_noise() {
     assert!((e.u_ail_step_rad - best.candidate.exc_u_ail_rad).abs() < 1e-15);
     assert_eq!(gustsweep::tune::bundle_excitation(b).unwrap(), None);
 }
+
+/// Known answers of the counter-based noise, bit for bit, computed by an independent
+/// implementation of the documented algorithm (lowbias32 with multipliers 0x7feb352d,
+/// 0x846ca68b; the four counters chained with 0x9e3779b9, 0x85ebca6b, 0xc2b2ae35; Box-Muller on
+/// 24-bit uniforms): a change to any of them changes every realisation of every result.
+#[test]
+fn the_counter_based_noise_has_its_known_answers() {
+    use gustsweep::engine::noise::{gauss, hash, mix32};
+    for (x, want) in [
+        (0u32, 0u32),
+        (1, 0x6889_90c0),
+        (2, 0xd113_2181),
+        (0xdead_beef, 0xe628_c683),
+        (0xffff_ffff, 0x6768_824a),
+    ] {
+        assert_eq!(mix32(x), want, "mix32({x:#x})");
+    }
+    for ((seed, stream, k, j), want) in [
+        ((0u32, 0u32, 0u32, 0u32), 0x41f3_9e5eu32),
+        ((1, 0, 0, 0), 0x0b6c_72df),
+        ((7, 1, 10, 3), 0x28dc_42f3),
+        ((42, 2, 123_456, 7), 0x7ecc_448c),
+        ((0xffff_ffff, 0, 0xffff_ffff, 1), 0xa669_46bb),
+    ] {
+        assert_eq!(
+            hash(seed, stream, k, j),
+            want,
+            "hash({seed}, {stream}, {k}, {j})"
+        );
+    }
+    // The first normals of seed 1 on the sensor stream, channel 0, steps 0..4.
+    let first: Vec<u64> = (0..4).map(|k| gauss(1, 0, k, 0).to_bits()).collect();
+    assert_eq!(
+        first,
+        [
+            0x4003_ed26_e232_de14,
+            0x3fe3_7da0_c38d_bd09,
+            0xbff2_380f_6af4_3aeb,
+            0x3fe3_3ac7_272e_afee
+        ]
+    );
+    assert_eq!(gauss(7, 1, 100, 0), 0.340_790_913_345_865_5);
+    assert_eq!(gauss(7, 1, 100, 2), -0.951_561_095_484_297_9);
+}
+
+/// The discrete von Karman filter driven by the engine's turbulence stream, from its stationary
+/// initial state, has the documented absolute output variance 0.962336 sigma^2 (the rational
+/// approximation's, 3.8 % below sigma^2): over 2,000,000 steps of 20 ms with L = 10 m at 50 m/s
+/// (0.2 s correlation time) the sample variance has a relative standard error near 0.3 %, so 1 %
+/// separates it from sigma^2 and from a filter gain off by 1 %.
+#[test]
+fn the_turbulence_filter_has_the_documented_variance() {
+    use gustsweep::engine::noise::{gauss, STREAM_TURBULENCE, STREAM_TURBULENCE_INIT};
+    use gustsweep::turbulence::VonKarman;
+    let sigma = 1.5;
+    let f = VonKarman::new(sigma, 10.0)
+        .unwrap()
+        .discretise(50.0, 0.02)
+        .unwrap();
+    let n = 2_000_000u32;
+    let seed = 3;
+    let mut x = f.initial_state([0, 1, 2].map(|c| gauss(seed, STREAM_TURBULENCE_INIT, 0, c)));
+    let (mut s1, mut s2) = (0.0, 0.0);
+    for k in 0..n {
+        let w = f.output(&x);
+        s1 += w;
+        s2 += w * w;
+        x = f.step(&x, [0, 1, 2].map(|c| gauss(seed, STREAM_TURBULENCE, k, c)));
+    }
+    let mean = s1 / f64::from(n);
+    let var = s2 / f64::from(n) - mean * mean;
+    let ratio = var / (sigma * sigma);
+    println!("sample variance / sigma^2 = {ratio:.5} (documented 0.962336)");
+    assert!(
+        (ratio - 0.962336).abs() < 0.01,
+        "variance / sigma^2 = {ratio}"
+    );
+}

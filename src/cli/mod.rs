@@ -14,7 +14,10 @@ mod sweep;
 mod synth;
 mod tune;
 
-pub use common::{default_bundle, worker_threads, CliError};
+pub use common::{
+    check_controller_order, check_plant_entries, default_bundle, time_limit, worker_threads,
+    CliError, MAX_TIME_LIMIT_S,
+};
 pub use model::summary_text;
 pub use sweep::SweepArgs;
 
@@ -61,16 +64,18 @@ enum Command {
 
 /// Runs the command line; returns the process exit code.
 pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
-    let cli = match Cli::try_parse_from(args) {
+    let args: Vec<OsString> = args.into_iter().collect();
+    let cli = match Cli::try_parse_from(&args) {
         Ok(c) => c,
-        Err(e) if e.use_stderr() && is_bad_value(e.kind()) => {
-            eprintln!("{}", one_line(&e.render().to_string()));
+        Err(e) if e.use_stderr() => {
+            let line =
+                negative_value(&e, &args).unwrap_or_else(|| one_line(&e.render().to_string()));
+            eprintln!("{line}");
             return 2;
         }
         Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
-            return code;
+            return 0;
         }
     };
     let result = match cli.command {
@@ -93,19 +98,67 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> i32 {
     }
 }
 
-/// A value clap refused (an unknown `--mdf-design`, `--backend`, ...): reported on one line.
-fn is_bad_value(kind: clap::error::ErrorKind) -> bool {
-    use clap::error::ErrorKind;
-    matches!(kind, ErrorKind::InvalidValue | ErrorKind::ValueValidation)
+/// A negative number given to a flag that takes none (`--tip-mass -1`), which clap reports as an
+/// unexpected argument `-1`: the message names the flag and what it needs instead.
+fn negative_value(e: &clap::Error, args: &[OsString]) -> Option<String> {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() != ErrorKind::UnknownArgument {
+        return None;
+    }
+    let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg) else {
+        return None;
+    };
+    // clap names what it could not place, `-1` of `-1e300` too: the argument is the first that
+    // starts with it and is a negative number.
+    let negative = |a: &OsString| {
+        a.to_str()
+            .filter(|t| t.starts_with(arg.as_str()))
+            .and_then(|t| t.parse::<f64>().ok())
+            .filter(|x| *x < 0.0)
+    };
+    let i = args.iter().position(|a| negative(a).is_some())?;
+    let number = negative(&args[i])?;
+    let flag = args[..i].last()?.to_str()?;
+    if !flag.starts_with("--") || flag.contains('=') || !takes_a_number(&flag[2..]) {
+        return None;
+    }
+    Some(format!(
+        "error: {flag} must be >= 0, got {}",
+        crate::format::clip(&crate::format::num(number))
+    ))
 }
 
-/// clap's rendering of such an error (`error: invalid value 'x' for '--a <A>'`, the possible values
-/// on the next line, then a pointer to `--help`) joined into one line, the pointer left out.
+/// Whether the option `--long` (of the main job or a subcommand) takes a number.
+fn takes_a_number(long: &str) -> bool {
+    use clap::CommandFactory;
+    use std::any::TypeId;
+    let numeric = [
+        TypeId::of::<f64>(),
+        TypeId::of::<usize>(),
+        TypeId::of::<u32>(),
+        TypeId::of::<u64>(),
+    ];
+    let cmd = Cli::command();
+    let found = std::iter::once(&cmd)
+        .chain(cmd.get_subcommands())
+        .flat_map(clap::Command::get_arguments)
+        .filter(|a| a.get_long() == Some(long))
+        .any(|a| {
+            let t = a.get_value_parser().type_id();
+            numeric.iter().any(|n| t == *n)
+        });
+    found
+}
+
+/// clap's rendering of an error (`error: invalid value 'x' for '--a <A>'`, the possible values
+/// or a tip on the next lines, the usage lines, then a pointer to `--help`) joined into one line,
+/// the usage and the pointer left out.
 fn one_line(rendered: &str) -> String {
     rendered
         .lines()
         .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.is_empty())
         .collect::<Vec<_>>()
         .join(" ")
 }
@@ -114,10 +167,29 @@ fn one_line(rendered: &str) -> String {
 mod tests {
     use super::*;
 
+    /// A negative number to a numeric flag names the flag; to a path, clap's own line stays.
+    #[test]
+    fn negative_numbers_name_numeric_flags_only() {
+        let line = |a: &[&str]| {
+            let args: Vec<OsString> = a.iter().map(OsString::from).collect();
+            let e = Cli::try_parse_from(&args).unwrap_err();
+            negative_value(&e, &args)
+        };
+        assert_eq!(
+            line(&["sweep", "model", "--tip-mass", "-1"]).as_deref(),
+            Some("error: --tip-mass must be >= 0, got -1")
+        );
+        assert_eq!(
+            line(&["sweep", "--threads", "-2"]).as_deref(),
+            Some("error: --threads must be >= 0, got -2")
+        );
+        assert_eq!(line(&["sweep", "--out", "-1"]), None);
+        assert_eq!(line(&["sweep", "--bogus"]), None);
+    }
+
     #[test]
     fn an_unknown_value_enum_value_is_one_line_and_exit_2() {
         let e = Cli::try_parse_from(["sweep", "synth", "--mdf-design", "approximate"]).unwrap_err();
-        assert!(is_bad_value(e.kind()));
         let l = one_line(&e.render().to_string());
         assert!(!l.contains('\n'), "{l}");
         assert!(

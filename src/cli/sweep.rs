@@ -1,7 +1,7 @@
 //! The main job: `sweep [--hgust ..] [--cases ..] ...` — arguments into a validated plan
 //! (`crate::sweep`), a progress bar while it runs, the result files and the summary.
 
-use super::common::{check_writable, load_bundle, worker_threads, CliError};
+use super::common::{check_result_dir, load_bundle, worker_threads, CliError, RESULT_FILES};
 use crate::engine::{BackendChoice, CpuBackend, Precision};
 use crate::report;
 use crate::scenario::{self, ControllerMode, SweepOverrides};
@@ -250,7 +250,15 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             Some(_) => over.dt_s = Some(pdt),
         }
     }
+    let shard = a
+        .shard
+        .as_deref()
+        .map(scenario::parse_shard)
+        .transpose()
+        .map_err(CliError::bad)?;
     let spec = over.build(labels.len(), defaults);
+    // The size first: the checks of the axes' entries take time on a grid far too large to run.
+    scenario::check_grid_size(&spec, shard.as_ref().map_or(1, |s| s.n)).map_err(CliError::bad)?;
     spec.validate().map_err(CliError::bad)?;
     spec.check_timing(bundle.airspeed_mps)
         .map_err(CliError::bad)?;
@@ -261,12 +269,6 @@ fn plan(a: &SweepArgs) -> Result<Plan, CliError> {
             spec.env.seeds
         );
     }
-    let shard = a
-        .shard
-        .as_deref()
-        .map(scenario::parse_shard)
-        .transpose()
-        .map_err(CliError::bad)?;
     let histories = match &a.histories {
         None => Vec::new(),
         Some(s) => s
@@ -325,7 +327,7 @@ fn progress_thread(
 pub fn run(a: &SweepArgs) -> Result<(), CliError> {
     let p = plan(a)?;
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results"));
-    check_writable(&out)?;
+    check_result_dir(&out, RESULT_FILES)?;
     let batches = p.batches()?;
     let threads = worker_threads(a.threads, a.quiet)?;
     let precision = a.precision.map_or(Precision::F64, Precision::from);
