@@ -78,6 +78,40 @@ fn hinf_bad_plants_exit_2_with_one_line() {
         assert!(err.contains(msg) || name == "junk.json", "{name}: {err}");
         assert!(o.stdout.is_empty(), "{name}");
     }
+    // Entries whose magnitude overflows the norms, an absurd time limit or order: refused at once,
+    // naming the matrix, the flag.
+    std::fs::write(dir.path().join("ac15.json"), AC15).unwrap();
+    let b1_first = AC15.find("\"b1\": [[").unwrap() + "\"b1\": [[".len();
+    let end = b1_first + AC15[b1_first..].find([',', ']']).unwrap();
+    let mut big = AC15.to_string();
+    big.replace_range(b1_first..end, "1e308");
+    std::fs::write(dir.path().join("big.json"), &big).unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&["--plant", "big.json"], "matrix b1 entry (0, 0)"),
+        (
+            &["--plant", "ac15.json", "--time-limit", "1e300"],
+            "--time-limit",
+        ),
+        (
+            &["--plant", "ac15.json", "--time-limit", "0"],
+            "--time-limit",
+        ),
+        (
+            &["--plant", "ac15.json", "--order", "100000"],
+            "--order 100000",
+        ),
+    ];
+    for (args, msg) in cases {
+        let mut a = vec!["hinf"];
+        a.extend_from_slice(args);
+        let t0 = std::time::Instant::now();
+        let o = sweep(&a, dir.path());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(msg), "{args:?}: {err}");
+        assert!(t0.elapsed().as_secs_f64() < 5.0, "{args:?}");
+    }
 }
 
 #[test]
@@ -90,6 +124,7 @@ fn gla_report_writes_its_files() {
         "gla_bode.svg",
         "gla_objectives.csv",
         "gla_robustness.csv",
+        "gla_gusts.csv",
     ] {
         let p = dir.path().join("out").join(f);
         assert!(p.exists(), "{f}");
@@ -99,6 +134,13 @@ fn gla_report_writes_its_files() {
     assert_eq!(rob.lines().count(), 1 + 4 * 5, "{rob}");
     let obj = std::fs::read_to_string(dir.path().join("out/gla_objectives.csv")).unwrap();
     assert_eq!(obj.lines().count(), 1 + 3 + 3, "{obj}");
+    // Per controller on its case(s), 24 gust lengths; the embedded controllers raise none.
+    let gusts = std::fs::read_to_string(dir.path().join("out/gla_gusts.csv")).unwrap();
+    assert_eq!(gusts.lines().count(), 1 + 6 * 24, "{gusts}");
+    assert!(
+        gusts.lines().skip(1).all(|l| l.ends_with(",false")),
+        "{gusts}"
+    );
 }
 
 /// The main job on the embedded bundle (issue 10 acceptance): distinct `matched` and `robust`

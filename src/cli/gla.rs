@@ -10,7 +10,6 @@ use crate::synth::hinfstruct::{self, Channel, GenPlant};
 use clap::Args;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 /// Arguments of `sweep hinf`.
 #[derive(Args, Debug)]
@@ -92,6 +91,19 @@ pub fn read_plant(path: &Path) -> Result<GenPlant, CliError> {
         .as_deref()
         .map(|r| m("d22", r, b2.ncols()))
         .transpose()?;
+    super::common::check_plant_entries(
+        path,
+        &[
+            ("a", &a),
+            ("b1", &b1),
+            ("b2", &b2),
+            ("c1", &c1),
+            ("c2", &c2),
+            ("d11", &d11),
+            ("d12", &d12),
+            ("d21", &d21),
+        ],
+    )?;
     GenPlant::new(a, b1, b2, c1, c2, d11, d12, d21, d22.as_ref())
         .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))
 }
@@ -113,12 +125,8 @@ fn rows_json(m: &Mat) -> serde_json::Value {
 /// Runs `sweep hinf`: prints one JSON object.
 pub fn run_hinf(a: &HinfArgs) -> Result<(), CliError> {
     let plant = read_plant(&a.plant)?;
-    if !(a.time_limit.is_finite() && a.time_limit > 0.0) {
-        return Err(CliError::BadInput(format!(
-            "--time-limit must be positive, got {}",
-            a.time_limit
-        )));
-    }
+    let time_limit = super::common::time_limit("--time-limit", a.time_limit)?;
+    super::common::check_controller_order(a.order, plant.a.nrows())?;
     let threads = super::common::worker_threads(a.threads, false)?;
     let opts = hinfstruct::Options {
         order: a.order,
@@ -127,7 +135,7 @@ pub fn run_hinf(a: &HinfArgs) -> Result<(), CliError> {
         random_starts: a.starts,
         seed: a.seed,
         max_iterations: a.max_iterations,
-        time_limit: Duration::from_secs_f64(a.time_limit),
+        time_limit,
         threads,
         ..hinfstruct::Options::default()
     };

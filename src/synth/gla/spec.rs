@@ -215,8 +215,13 @@ impl GlaSpec {
         if !ok {
             return bad("damping: min_ratio in [0, 1), below_rad_s > 0, phugoid_below_rad_s >= 0, power in [1, 16]".into());
         }
-        if !pos(self.optimiser.time_limit_s) {
-            return bad("optimiser.time_limit_s must be positive".into());
+        // A week at most: beyond it the limit means nothing, and the conversion to a Duration
+        // would overflow near 1.8e19 s.
+        if !(pos(self.optimiser.time_limit_s) && self.optimiser.time_limit_s <= 604_800.0) {
+            return bad(format!(
+                "optimiser.time_limit_s must be positive and at most 604800 s (a week), got {}",
+                self.optimiser.time_limit_s
+            ));
         }
         Ok(())
     }
