@@ -183,8 +183,9 @@ fn gpu_backend_writes_the_cpu_results_within_tolerance() {
         let why = stderr(&g);
         assert_eq!(g.status.code(), Some(2), "{why}");
         assert!(
-            std::env::var_os("GUSTSWEEP_REQUIRE_GPU").is_none(),
-            "GUSTSWEEP_REQUIRE_GPU is set but the GPU backend did not run: {why}"
+            common::backends::gpu_required().is_none(),
+            "{} but the GPU backend did not run: {why}",
+            common::backends::gpu_required().unwrap_or_default()
         );
         eprintln!("skipped: no GPU backend here ({})", why.trim());
         return;

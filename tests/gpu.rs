@@ -6,9 +6,11 @@
 //! multi-rate controllers, actuator saturation and a diverging closed loop.
 //!
 //! Without a GPU adapter these tests print why and pass; with `GUSTSWEEP_REQUIRE_GPU=1` (CI, on the
-//! software Vulkan driver) they fail instead.
+//! software Vulkan driver), or wherever that driver is installed, they fail instead.
 
 #![cfg(feature = "gpu")]
+
+mod common;
 
 use gustsweep::bundle::{
     Bundle, DesignCase, EvaluatorParams, GridPlant, Provenance, SwitchingParams, System,
@@ -46,8 +48,8 @@ fn gpu() -> Option<std::sync::MutexGuard<'static, GpuBackend>> {
     match g {
         Ok(m) => Some(m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)),
         Err(e) => {
-            if std::env::var("GUSTSWEEP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("GUSTSWEEP_REQUIRE_GPU=1 but the GPU backend is unavailable: {e}");
+            if let Some(why) = common::backends::gpu_required() {
+                panic!("{why}, but the GPU backend is unavailable: {e}");
             }
             eprintln!("skipping GPU test: {e} (set GUSTSWEEP_REQUIRE_GPU=1 to fail instead)");
             None

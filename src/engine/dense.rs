@@ -706,4 +706,74 @@ mod tests {
             assert_eq!(col.column(0), wide.column(j), "chain column {j}");
         }
     }
+
+    /// The flush-with-sums pass against a plain loop, for run counts that take each path of the
+    /// kernel (the remainder alone, 8-run blocks and remainder, one 48-run block, 48 + 8 + 1): the
+    /// same flushed states, bit for bit, and each run's sum of |state| (bit for bit from zero, and
+    /// added to what the sums held); NaN carries through its run only.
+    #[test]
+    fn flush_with_sums_matches_a_plain_loop_for_every_run_count() {
+        let mut rng = SplitMix(11);
+        for nb in [1usize, 7, 9, 48, 57] {
+            let nx = 5;
+            let mut src: Vec<f64> = (0..nx * nb)
+                .map(|k| {
+                    let v = 0.5 * rng.uniform();
+                    if k % 3 == 0 {
+                        v * 1e-210
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            src[2 * nb + nb - 1] = f64::NAN;
+            let below = 1e-200;
+            let (mut dst, mut sums) = (vec![7.0; nx * nb], vec![0.0; nb]);
+            flush_sum_f64(&mut dst, &src, below, nb, &mut sums);
+            for r in 0..nb {
+                let mut want = 0.0;
+                for j in 0..nx {
+                    let v = src[j * nb + r];
+                    let f = if v.abs() < below { 0.0 } else { v };
+                    assert_eq!(
+                        dst[j * nb + r].to_bits(),
+                        f.to_bits(),
+                        "nb {nb} run {r} state {j}"
+                    );
+                    want += f.abs();
+                }
+                if r == nb - 1 {
+                    assert!(sums[r].is_nan(), "nb {nb}: NaN run's sum {}", sums[r]);
+                } else {
+                    assert_eq!(sums[r].to_bits(), want.to_bits(), "nb {nb} run {r}");
+                }
+            }
+            // Accumulating: the sums grow by each run's sum.
+            let before: Vec<f64> = (0..nb).map(|r| r as f64).collect();
+            let mut sums = before.clone();
+            src[2 * nb + nb - 1] = 0.25;
+            flush_sum_f64(&mut dst, &src, below, nb, &mut sums);
+            for r in 0..nb {
+                let add: f64 = (0..nx)
+                    .map(|j| src[j * nb + r])
+                    .map(|v| if v.abs() < below { 0.0 } else { v.abs() })
+                    .sum();
+                assert!(
+                    (sums[r] - before[r] - add).abs() <= 1e-15 * (1.0 + sums[r]),
+                    "nb {nb} run {r}"
+                );
+            }
+            // f32 at its own flush level.
+            let s32: Vec<f32> = src.iter().map(|&v| v as f32).collect();
+            let (mut d32, mut m32) = (vec![0.0f32; nx * nb], vec![0.0f32; nb]);
+            flush_sum_f32(&mut d32, &s32, 1e-30, nb, &mut m32);
+            for r in 0..nb {
+                let want: f32 = (0..nx)
+                    .map(|j| s32[j * nb + r])
+                    .map(|v| if v.abs() < 1e-30 { 0.0 } else { v.abs() })
+                    .fold(0.0, |a, b| a + b);
+                assert_eq!(m32[r].to_bits(), want.to_bits(), "f32 nb {nb} run {r}");
+            }
+        }
+    }
 }
