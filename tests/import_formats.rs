@@ -553,8 +553,20 @@ fn exhaustive_truncation_and_flips() {
         "nonfinite_v5.mat",
     ] {
         let bytes = std::fs::read(fixture(file)).unwrap();
+        let clean =
+            |r: Result<Vec<(String, gustsweep::import::Value)>, gustsweep::import::ImportError>| {
+                if let Err(e) = r {
+                    let m = e.to_string();
+                    assert!(m.starts_with("fuzz.mat") && !m.contains('\n'), "{m:?}");
+                }
+            };
         for cut in 0..bytes.len() {
-            let _ = mat5::read(p, &bytes[..cut]);
+            clean(mat5::read(p, &bytes[..cut]));
+        }
+        // A file cut inside its 128-byte header or its first element's tag is never read as a
+        // file (cut at 128 it is a valid file without variables).
+        for cut in (0..128).chain(129..136) {
+            assert!(mat5::read(p, &bytes[..cut]).is_err(), "{file} cut at {cut}");
         }
         let mut state = 0x2545_f491_4f6c_dd1du64;
         for _ in 0..2000 {
@@ -564,11 +576,19 @@ fn exhaustive_truncation_and_flips() {
             let mut b = bytes.clone();
             let k = 128 + (state as usize) % (b.len() - 128);
             b[k] ^= (state >> 40) as u8 | 1;
-            let _ = mat5::read(p, &b);
+            clean(mat5::read(p, &b));
         }
     }
     let bytes = std::fs::read(fixture("misc_v73.mat")).unwrap();
     for cut in (0..bytes.len()).step_by(13) {
-        let _ = h5::read(p, bytes[..cut].to_vec(), true);
+        // Every strict truncation of the HDF5 file is refused in one line (tests/fuzz.rs also
+        // fails on a panic in gustsweep's code that the reader's guard would hide).
+        let e = h5::read(p, bytes[..cut].to_vec(), true)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("fuzz.mat") && !e.contains('\n'),
+            "cut {cut}: {e:?}"
+        );
     }
 }

@@ -55,8 +55,11 @@ fn load_aircraft(path: &Option<PathBuf>) -> Result<Aircraft, CliError> {
                     p.display()
                 ))
             })?;
-            Aircraft::from_toml_str(&text, &p.display().to_string())
-                .map_err(|e| CliError::BadInput(e.to_string()))
+            // Parse errors name the file already; validation errors name the field only.
+            Aircraft::from_toml_str(&text, &p.display().to_string()).map_err(|e| match e {
+                crate::model::ModelError::Parse { .. } => CliError::BadInput(e.to_string()),
+                other => CliError::BadInput(format!("{}: {other}", p.display())),
+            })
         }
     }
 }

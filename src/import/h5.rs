@@ -131,6 +131,12 @@ fn is_string(dt: &Datatype) -> bool {
 }
 
 impl Walker<'_> {
+    /// `rows * cols`, or an error naming the shape when the product overflows (a crafted shape).
+    fn count(&self, path: &str, rows: usize, cols: usize) -> Result<usize, ImportError> {
+        rows.checked_mul(cols)
+            .ok_or_else(|| self.err(path, format!("shape {rows}x{cols} overflows")))
+    }
+
     fn err(&self, path: &str, problem: impl Into<String>) -> ImportError {
         ImportError::new(
             self.file,
@@ -267,7 +273,8 @@ impl Walker<'_> {
         if complex_fields(&dt) {
             return Ok(complex_value("double", &st));
         }
-        match self.numbers(d, &dt, rows * cols, path)? {
+        let n = self.count(path, rows, cols)?;
+        match self.numbers(d, &dt, n, path)? {
             Some(data) => Ok(Value::Matrix(Matrix { rows, cols, data })),
             None => Ok(big_int(&st)),
         }
@@ -382,7 +389,12 @@ impl Walker<'_> {
                 1 => (dims[0], 1),
                 _ => (1, 1),
             };
-            let n = rows * cols;
+            // One list per element, before any is filled: bounded, so a crafted shape cannot
+            // allocate beyond what a real struct array holds.
+            let n = self.count(path, rows, cols)?;
+            if n > 1 << 20 {
+                return Err(self.err(path, format!("struct array {rows}x{cols} too large")));
+            }
             let mut items: Vec<Vec<(String, Value)>> = (0..n).map(|_| Vec::new()).collect();
             for (name, m) in members {
                 let Member::Dataset(d) = m else {
@@ -438,7 +450,12 @@ impl Walker<'_> {
                 if complex_fields(&dt) {
                     return Ok(complex_value(&format!("sparse {class}"), &st));
                 }
-                let n = d.shape().map_err(&e)?.iter().product::<u64>() as usize;
+                let n = d
+                    .shape()
+                    .map_err(&e)?
+                    .iter()
+                    .try_fold(1usize, |n, &k| n.checked_mul(usize::try_from(k).ok()?))
+                    .ok_or_else(|| self.err(path, "sparse data shape overflows"))?;
                 match self.numbers(&d, &dt, n, path)? {
                     Some(v) => v,
                     None => return Ok(big_int(&st)),
@@ -523,10 +540,11 @@ impl Walker<'_> {
             }
         };
         let st = format!("{rows}x{cols}");
+        let n = self.count(path, rows, cols)?;
         match class.as_str() {
             "char" => {
                 let u = d.read_u16().map_err(&e)?;
-                if u.len() != rows * cols {
+                if u.len() != n {
                     return Err(self.err(path, "char data does not match its shape"));
                 }
                 let lines: Vec<String> = (0..rows)
@@ -540,7 +558,7 @@ impl Walker<'_> {
             }
             "cell" => {
                 let objs = d.dereference().map_err(&e)?;
-                if objs.len() != rows * cols {
+                if objs.len() != n {
                     return Err(self.err(path, "cell references do not match its shape"));
                 }
                 let mut items = Vec::with_capacity(objs.len());
@@ -559,7 +577,7 @@ impl Walker<'_> {
                 if complex_fields(&dt) {
                     return Ok(complex_value(c, &st));
                 }
-                match self.numbers(d, &dt, rows * cols, path)? {
+                match self.numbers(d, &dt, n, path)? {
                     Some(cm) => Ok(Value::Matrix(Matrix::from_col_major(rows, cols, &cm))),
                     None => Ok(big_int(&st)),
                 }

@@ -151,7 +151,11 @@ impl ImportError {
         let problem: String = problem.into();
         ImportError {
             file: file.to_path_buf(),
-            path: path.map(str::to_string),
+            // A crafted file's variable names can hold any bytes: escape the control characters
+            // and cut the name, so that the message stays one readable line.
+            path: path.map(|p| {
+                crate::format::clip(&p.chars().flat_map(char::escape_default).collect::<String>())
+            }),
             problem: problem.replace(['\n', '\r'], " "),
         }
     }

@@ -320,7 +320,8 @@ pub fn load_noise_file(path: &Path) -> Result<SensorNoise, ScenarioError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let f: NoiseFile = toml::from_str(&text).map_err(|e| file_err(e.message().to_string()))?;
+    let f: NoiseFile =
+        toml::from_str(&text).map_err(|e| file_err(e.message().trim().replace('\n', " ")))?;
     if !(f.bandwidth_hz.is_finite() && f.bandwidth_hz >= 0.0) {
         return Err(file_err(format!(
             "bandwidth_hz must be >= 0 Hz, got {}",

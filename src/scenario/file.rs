@@ -154,7 +154,7 @@ impl SweepFile {
     /// Parses the TOML text of a scenario file; `path` is used in error messages.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<SweepFile, ScenarioError> {
         let mut f: SweepFile = toml::from_str(text).map_err(|e| {
-            let msg = e.message().trim().to_string();
+            let msg = e.message().trim().replace('\n', " ");
             let message = match e.span() {
                 Some(sp) => {
                     let (l, c) = line_col(text, sp.start);
