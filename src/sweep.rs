@@ -582,6 +582,7 @@ impl Plan {
             wall_time_s: wall_s,
             scenario_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             n_flagged: rows.iter().filter(|r| r.status != RunStatus::Ok).count(),
+            files: Vec::new(),
         }
     }
 }

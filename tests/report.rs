@@ -161,7 +161,28 @@ fn results_are_written_and_read_back_exactly() {
     assert_eq!(files.len(), 4);
     let back = read_scenarios_csv(&out.join("scenarios.csv")).unwrap();
     assert!(same(&back, &rows), "scenarios.csv round trip");
-    assert_eq!(read_run_json(&out.join("run.json")).unwrap(), i);
+    // run.json is the run's info plus the record of the two tables as written.
+    let back_info = read_run_json(&out.join("run.json")).unwrap();
+    let recorded: Vec<(&str, usize)> = back_info
+        .files
+        .iter()
+        .map(|f| (f.name.as_str(), f.rows))
+        .collect();
+    assert_eq!(
+        recorded,
+        [("scenarios.csv", rows.len()), ("envelope.csv", 24)]
+    );
+    for f in &back_info.files {
+        let bytes = std::fs::read(out.join(&f.name)).unwrap();
+        assert_eq!(f, &gustsweep::report::FileRecord::of(&f.name, &bytes));
+    }
+    assert_eq!(
+        RunInfo {
+            files: Vec::new(),
+            ..back_info
+        },
+        i
+    );
     // envelope.csv holds exactly envelopes(rows).
     let mut r = csv::Reader::from_path(out.join("envelope.csv")).unwrap();
     let env: Vec<EnvelopeRow> = r.deserialize().map(|x| x.unwrap()).collect();
@@ -551,4 +572,99 @@ fn summary_fits_one_screen() {
     let s = summary_table(&many, &env, &gustsweep::report::LoadLabel::wrbm());
     assert!(s.lines().count() <= 10, "{s}");
     assert!(s.contains("matched") && s.contains("mmac") && s.contains("see envelope.csv"));
+}
+
+/// A shard whose files are not what its run.json recorded does not merge, and `merge --check`
+/// lists it as incomplete: a lost row, a header alone, a halved peak, a NaN peak in an `ok` row,
+/// an edited `n_runs` (each named by its file).
+#[test]
+fn damaged_shards_are_refused_and_listed_for_resubmission() {
+    let g = grid(10);
+    let dir = tempfile::tempdir().unwrap();
+    let dirs: Vec<std::path::PathBuf> = (1..=2)
+        .map(|k| {
+            let part = shard(&g, k, 2).unwrap();
+            let d = dir.path().join(format!("shard{k}"));
+            let mut i = info(part.len(), Some(format!("{k}/2")));
+            i.n_runs = 3 * part.len();
+            write_results(&d, &rows_for(&part), &i, &[]).unwrap();
+            d
+        })
+        .collect();
+    assert!(merge(&dirs).is_ok());
+    let csv = std::fs::read_to_string(dirs[1].join("scenarios.csv")).unwrap();
+    let json = std::fs::read_to_string(dirs[1].join("run.json")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    let halved = {
+        let head: Vec<&str> = lines[0].split(',').collect();
+        let k = head.iter().position(|c| *c == "wrbm_peak_nm").unwrap();
+        let mut f: Vec<String> = lines[2].split(',').map(str::to_string).collect();
+        f[k] = (f[k].parse::<f64>().unwrap() / 2.0).to_string();
+        let mut l = lines.clone();
+        let row = f.join(",");
+        l[2] = &row;
+        l.join("\n") + "\n"
+    };
+    let n_runs = json
+        .lines()
+        .find(|l| l.contains("\"n_runs\""))
+        .unwrap()
+        .to_string();
+    let cases: Vec<(&str, String, String)> = vec![
+        (
+            "lost row",
+            lines[..lines.len() - 1].join("\n") + "\n",
+            json.clone(),
+        ),
+        ("header only", lines[0].to_string() + "\n", json.clone()),
+        ("halved peak", halved, json.clone()),
+        (
+            "edited n_runs",
+            csv.clone(),
+            json.replace(&n_runs, "  \"n_runs\": 7,"),
+        ),
+    ];
+    for (what, c, j) in cases {
+        let bad = dir.path().join("bad");
+        let _ = std::fs::remove_dir_all(&bad);
+        std::fs::create_dir(&bad).unwrap();
+        for f in ["envelope.csv", "envelope.svg"] {
+            std::fs::copy(dirs[1].join(f), bad.join(f)).unwrap();
+        }
+        std::fs::write(bad.join("scenarios.csv"), c).unwrap();
+        std::fs::write(bad.join("run.json"), j).unwrap();
+        let set = [dirs[0].clone(), bad.clone()];
+        let e = merge(&set).unwrap_err().to_string();
+        assert!(
+            e.contains("bad") && e.contains("scenarios.csv"),
+            "{what}: {e}"
+        );
+        let check = gustsweep::report::check_shard_set(&set).unwrap();
+        assert_eq!(check.incomplete, [bad.clone()], "{what}");
+        assert_eq!(check.missing, [2], "{what}");
+    }
+    // A NaN peak in an ok row of a run.json without records (written before they existed).
+    let bad = dir.path().join("bad");
+    let rows: Vec<&str> = csv.lines().collect();
+    let head: Vec<&str> = rows[0].split(',').collect();
+    let (k, ks) = (
+        head.iter().position(|c| *c == "wrbm_peak_nm").unwrap(),
+        head.iter().position(|c| *c == "status").unwrap(),
+    );
+    let i = (1..rows.len())
+        .find(|&i| rows[i].split(',').nth(ks) == Some("ok"))
+        .unwrap();
+    let mut f: Vec<String> = rows[i].split(',').map(str::to_string).collect();
+    f[k] = "NaN".into();
+    let row = f.join(",");
+    let mut l = rows.clone();
+    l[i] = &row;
+    std::fs::write(bad.join("scenarios.csv"), l.join("\n") + "\n").unwrap();
+    let mut old: serde_json::Value = serde_json::from_str(&json).unwrap();
+    old.as_object_mut().unwrap().remove("files");
+    std::fs::write(bad.join("run.json"), old.to_string()).unwrap();
+    let e = merge(&[dirs[0].clone(), bad.clone()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is ok but its peak is not finite"), "{e}");
 }

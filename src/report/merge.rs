@@ -64,7 +64,9 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Vec<ScenarioRow>, RunInfo), ReportErro
     let mut infos = Vec::with_capacity(dirs.len());
     let mut all: Vec<(ScenarioRow, usize)> = Vec::new();
     for (d, dir) in dirs.iter().enumerate() {
-        infos.push(read_run_json(&dir.join("run.json"))?);
+        let info = read_run_json(&dir.join("run.json"))?;
+        verify_files(dir, &info)?;
+        infos.push(info);
         all.extend(
             read_scenarios_csv(&dir.join("scenarios.csv"))?
                 .into_iter()
@@ -74,10 +76,69 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Vec<ScenarioRow>, RunInfo), ReportErro
     check_same_run(dirs, &infos)?;
     check_same_modes(dirs, &all)?;
     check_shards(dirs, &infos)?;
+    for (d, (dir, info)) in dirs.iter().zip(&infos).enumerate() {
+        let rows: Vec<ScenarioRow> = all
+            .iter()
+            .filter(|(_, k)| *k == d)
+            .map(|(r, _)| r.clone())
+            .collect();
+        check_rows(dir, info, &rows)?;
+    }
     all.sort_by_key(|(r, _)| r.scenario);
     check_no_duplicates(dirs, &all)?;
     let rows = canonical(&all.into_iter().map(|(r, _)| r).collect::<Vec<_>>());
     Ok((rows, merged_info(&infos)))
+}
+
+/// The files of a shard are those its run.json recorded (rows and SHA-256, [`RunInfo::files`]): a
+/// cut, edited or replaced table is refused. A run.json written before the records existed has
+/// none, and its files are taken as they are.
+fn verify_files(dir: &Path, info: &RunInfo) -> Result<(), ReportError> {
+    for rec in &info.files {
+        let path = dir.join(&rec.name);
+        let bytes = std::fs::read(&path).map_err(|source| ReportError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let got = super::FileRecord::of(&rec.name, &bytes);
+        if got.sha256 != rec.sha256 {
+            return Err(ReportError::Merge(format!(
+                "{} is not the file its run.json recorded ({} rows and SHA-256 {}..., now {} rows and {}...): cut, edited or from another run",
+                path.display(),
+                rec.rows,
+                &rec.sha256[..rec.sha256.len().min(12)],
+                got.rows,
+                &got.sha256[..12]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The rows of a shard agree with its run.json (`n_runs`), and no `ok` row has a peak that is not
+/// finite (a diverged run is flagged, not `ok`).
+fn check_rows(dir: &Path, info: &RunInfo, rows: &[ScenarioRow]) -> Result<(), ReportError> {
+    let path = dir.join("scenarios.csv");
+    if rows.len() != info.n_runs {
+        return Err(ReportError::Merge(format!(
+            "{} has {} rows but its run.json says n_runs = {}",
+            path.display(),
+            rows.len(),
+            info.n_runs
+        )));
+    }
+    if let Some(r) = rows.iter().find(|r| {
+        r.status == super::RunStatus::Ok
+            && !(r.wrbm_peak_nm.is_finite() && r.wrbm_peak_ol_nm.is_finite())
+    }) {
+        return Err(ReportError::Merge(format!(
+            "{}: scenario {} under '{}' is ok but its peak is not finite",
+            path.display(),
+            r.scenario,
+            r.controller
+        )));
+    }
+    Ok(())
 }
 
 /// Every directory comes from the same run as the first: bundle, version, precision, dt, steps.
@@ -224,14 +285,26 @@ pub struct ShardCheck {
 
 /// Checks a set of shard directories without merging them; see [`ShardCheck`].
 pub fn check_shard_set(dirs: &[PathBuf]) -> Result<ShardCheck, ReportError> {
-    let (complete, incomplete): (Vec<PathBuf>, Vec<PathBuf>) = dirs
+    let (present, mut incomplete): (Vec<PathBuf>, Vec<PathBuf>) = dirs
         .iter()
         .cloned()
         .partition(|d| d.join("run.json").is_file() && d.join("scenarios.csv").is_file());
-    let infos = complete
-        .iter()
-        .map(|d| read_run_json(&d.join("run.json")))
-        .collect::<Result<Vec<_>, _>>()?;
+    // A directory whose tables are not what its run.json recorded (a task killed while writing,
+    // a file cut or edited) is incomplete: its shard is to be run again.
+    let mut complete = Vec::new();
+    let mut infos = Vec::new();
+    for d in present {
+        let info = read_run_json(&d.join("run.json"))?;
+        let sound = verify_files(&d, &info).is_ok()
+            && read_scenarios_csv(&d.join("scenarios.csv"))
+                .is_ok_and(|rows| check_rows(&d, &info, &rows).is_ok());
+        if sound {
+            complete.push(d);
+            infos.push(info);
+        } else {
+            incomplete.push(d);
+        }
+    }
     if !infos.is_empty() {
         check_same_run(&complete, &infos)?;
     }
@@ -297,5 +370,6 @@ fn merged_info(infos: &[RunInfo]) -> RunInfo {
         wall_time_s: wall,
         scenario_steps_per_s: if wall > 0.0 { weighted / wall } else { 0.0 },
         n_flagged: infos.iter().map(|i| i.n_flagged).sum(),
+        files: Vec::new(),
     }
 }

@@ -368,6 +368,39 @@ pub struct RunInfo {
     pub scenario_steps_per_s: f64,
     /// Rows whose status is not ok.
     pub n_flagged: usize,
+    /// What `scenarios.csv` and `envelope.csv` held when they were written (data rows and
+    /// SHA-256), so that `sweep merge` refuses a shard whose files were cut, edited or mixed with
+    /// another run's. Absent in run.json files written before it existed (they merge unchecked).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<FileRecord>,
+}
+
+/// One result file as written: name, data rows (lines after the header) and SHA-256 (hex).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FileRecord {
+    /// File name in the result directory.
+    pub name: String,
+    /// Lines after the header.
+    pub rows: usize,
+    /// SHA-256 of the file's bytes (hex).
+    pub sha256: String,
+}
+
+impl FileRecord {
+    /// The record of `bytes` written as `name`.
+    pub fn of(name: &str, bytes: &[u8]) -> FileRecord {
+        use sha2::{Digest, Sha256};
+        let digest = Sha256::digest(bytes);
+        FileRecord {
+            name: name.to_string(),
+            rows: bytes
+                .split(|b| *b == b'\n')
+                .filter(|l| !l.is_empty())
+                .count()
+                .saturating_sub(1),
+            sha256: digest.iter().map(|b| format!("{b:02x}")).collect(),
+        }
+    }
 }
 
 /// A time history of one run.
