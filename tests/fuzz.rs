@@ -283,3 +283,68 @@ fn aircraft_description() {
             .map_err(|e| e.to_string())
     });
 }
+
+/// Two shards of a small run written by the engine, the second one's files then mutated.
+fn shard_dirs() -> &'static (PathBuf, PathBuf, Vec<u8>, Vec<u8>) {
+    static DIRS: std::sync::OnceLock<(PathBuf, PathBuf, Vec<u8>, Vec<u8>)> =
+        std::sync::OnceLock::new();
+    DIRS.get_or_init(|| {
+        let tmp = std::env::temp_dir().join(format!("gustsweep-fuzz-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).unwrap();
+        for k in 1..=2 {
+            let o = std::process::Command::new(env!("CARGO_BIN_EXE_sweep"))
+                .args([
+                    "--hgust",
+                    "6,10",
+                    "--cases",
+                    "450g,150g",
+                    "--t-gust",
+                    "3",
+                    "--duration",
+                    "4.5",
+                    "--backend",
+                    "cpu",
+                    "--quiet",
+                    "--shard",
+                    &format!("{k}/2"),
+                    "--out",
+                ])
+                .arg(tmp.join(format!("s{k}")))
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        }
+        let fuzz = tmp.join("fuzzshard");
+        std::fs::create_dir_all(&fuzz).unwrap();
+        for f in ["envelope.csv", "envelope.svg"] {
+            std::fs::copy(tmp.join("s2").join(f), fuzz.join(f)).unwrap();
+        }
+        let csv = std::fs::read(tmp.join("s2/scenarios.csv")).unwrap();
+        let json = std::fs::read(tmp.join("s2/run.json")).unwrap();
+        (tmp.join("s1"), fuzz, csv, json)
+    })
+}
+
+fn merge_with(csv: &[u8], json: &[u8]) -> Result<(), String> {
+    let (good, fuzz, _, _) = shard_dirs();
+    std::fs::write(fuzz.join("scenarios.csv"), csv).unwrap();
+    std::fs::write(fuzz.join("run.json"), json).unwrap();
+    let set = [good.clone(), fuzz.clone()];
+    let _ = gustsweep::report::check_shard_set(&set).map_err(|e| e.to_string())?;
+    gustsweep::report::merge(&set)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+#[test]
+fn merge_shard_directories() {
+    let (_, _, csv, json) = shard_dirs();
+    fuzz("shard scenarios.csv", csv.clone(), true, None, |b| {
+        merge_with(b, &shard_dirs().3)
+    });
+    fuzz("shard run.json", json.clone(), true, None, |b| {
+        merge_with(&shard_dirs().2, b)
+    });
+    let _ = std::fs::remove_dir_all(shard_dirs().0.parent().unwrap());
+}

@@ -95,6 +95,15 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Vec<ScenarioRow>, RunInfo), ReportErro
 /// none, and its files are taken as they are.
 fn verify_files(dir: &Path, info: &RunInfo) -> Result<(), ReportError> {
     for rec in &info.files {
+        // Only the two tables are recorded; any other name (a path, a crafted run.json) is refused
+        // rather than opened.
+        if !["scenarios.csv", "envelope.csv"].contains(&rec.name.as_str()) {
+            return Err(ReportError::Merge(format!(
+                "{}: records an unknown file '{}'",
+                dir.join("run.json").display(),
+                crate::format::clip(&rec.name.escape_default().to_string())
+            )));
+        }
         let path = dir.join(&rec.name);
         let bytes = std::fs::read(&path).map_err(|source| ReportError::Read {
             path: path.clone(),
@@ -106,7 +115,7 @@ fn verify_files(dir: &Path, info: &RunInfo) -> Result<(), ReportError> {
                 "{} is not the file its run.json recorded ({} rows and SHA-256 {}..., now {} rows and {}...): cut, edited or from another run",
                 path.display(),
                 rec.rows,
-                &rec.sha256[..rec.sha256.len().min(12)],
+                rec.sha256.chars().take(12).collect::<String>().escape_default(),
                 got.rows,
                 &got.sha256[..12]
             )));
