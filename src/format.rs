@@ -1,6 +1,7 @@
 //! Number formats of labels and result cells, in one place: labels that parse back to the value
 //! they name (`fmt_num`, `mass_label`), and shortest round-trip cells (`num`); and the echo of a
-//! user's text in a message, cut when long (`clip`).
+//! user's text in a message, cut when long (`clip`), and a TOML parse error on one line
+//! (`toml_error`).
 
 /// Formats a number for labels: rounded to 1e-9 and printed in Rust's shortest round-trip form,
 /// so `0.05 * 100` prints `5` and labels parse back to the same value. From 1e15 on (where the
@@ -30,6 +31,22 @@ pub fn num(x: f64) -> String {
         format!("{x}")
     } else {
         format!("{x:e}")
+    }
+}
+
+/// A TOML parse error of `text` on one line: `line L, column C (`source line`): message`, or the
+/// message alone when the parser gives no position (toml's own rendering is a multi-line snippet).
+pub fn toml_error(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(sp) => {
+            let before = text.get(..sp.start.min(text.len())).unwrap_or(text);
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            let src = clip(text.lines().nth(line - 1).unwrap_or("").trim());
+            format!("line {line}, column {col} (`{src}`): {msg}")
+        }
+        None => msg,
     }
 }
 

@@ -36,7 +36,7 @@ fn embedded_gla_spec_parses_and_bad_specs_are_named() {
     let e = GlaSpec::from_toml_str(&bad).unwrap_err().to_string();
     // One line, naming the key and where it is.
     assert!(
-        e.contains("bogus") && e.contains("(line ") && !e.contains('\n'),
+        e.contains("bogus") && e.contains("line ") && e.contains("column ") && !e.contains('\n'),
         "{e}"
     );
     let bad = gustsweep::synth::gla::REFERENCE_GLA_TOML.replace("ratio = 0.95", "ratio = -0.95");

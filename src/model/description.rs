@@ -273,24 +273,9 @@ impl Aircraft {
     /// Parses and validates a description. `source` names the text in error messages (a file
     /// name, or `"<embedded flexop>"`).
     pub fn from_toml_str(text: &str, source: &str) -> Result<Self, ModelError> {
-        let desc: AircraftDescription = toml::from_str(text).map_err(|e| {
-            // One line: the position and its source line, then the parser's message (whose
-            // own rendering is a multi-line snippet).
-            let msg = e.message().trim().replace('\n', " ");
-            let message = match e.span() {
-                Some(sp) => {
-                    let before = text.get(..sp.start.min(text.len())).unwrap_or(text);
-                    let line = before.matches('\n').count() + 1;
-                    let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-                    let src = crate::format::clip(text.lines().nth(line - 1).unwrap_or("").trim());
-                    format!("line {line}, column {col} (`{src}`): {msg}")
-                }
-                None => msg,
-            };
-            ModelError::Parse {
-                origin: source.to_string(),
-                message,
-            }
+        let desc: AircraftDescription = toml::from_str(text).map_err(|e| ModelError::Parse {
+            origin: source.to_string(),
+            message: crate::format::toml_error(text, &e),
         })?;
         Self::from_description(desc)
     }

@@ -140,33 +140,12 @@ pub struct SweepFile {
     pub path: PathBuf,
 }
 
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = text.get(..offset.min(text.len())).unwrap_or(text);
-    let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.len(), |p| before.len() - p - 1)
-        + 1;
-    (line, col)
-}
-
 impl SweepFile {
     /// Parses the TOML text of a scenario file; `path` is used in error messages.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<SweepFile, ScenarioError> {
-        let mut f: SweepFile = toml::from_str(text).map_err(|e| {
-            let msg = e.message().trim().replace('\n', " ");
-            let message = match e.span() {
-                Some(sp) => {
-                    let (l, c) = line_col(text, sp.start);
-                    let src = crate::format::clip(text.lines().nth(l - 1).unwrap_or("").trim());
-                    format!("line {l}, column {c} (`{src}`): {msg}")
-                }
-                None => msg,
-            };
-            ScenarioError::File {
-                path: path.to_path_buf(),
-                message,
-            }
+        let mut f: SweepFile = toml::from_str(text).map_err(|e| ScenarioError::File {
+            path: path.to_path_buf(),
+            message: crate::format::toml_error(text, &e),
         })?;
         f.path = path.to_path_buf();
         Ok(f)

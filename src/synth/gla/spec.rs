@@ -127,19 +127,8 @@ pub struct GlaSpec {
 impl GlaSpec {
     /// Parses and validates TOML text.
     pub fn from_toml_str(s: &str) -> Result<Self, GlaError> {
-        let spec: GlaSpec = toml::from_str(s).map_err(|e| {
-            // One line: the message and where (toml's Display adds a multi-line snippet).
-            let line = e
-                .span()
-                .map(|sp| {
-                    format!(
-                        " (line {})",
-                        s[..sp.start.min(s.len())].matches('\n').count() + 1
-                    )
-                })
-                .unwrap_or_default();
-            GlaError::Spec(format!("{}{line}", e.message().trim().replace('\n', " ")))
-        })?;
+        let spec: GlaSpec =
+            toml::from_str(s).map_err(|e| GlaError::Spec(crate::format::toml_error(s, &e)))?;
         spec.validate()?;
         Ok(spec)
     }
