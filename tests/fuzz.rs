@@ -9,6 +9,8 @@
 //! `GUSTSWEEP_FUZZ_SECONDS=600 GUSTSWEEP_FUZZ_SEED=$RANDOM cargo test --release --test fuzz -- --nocapture`.
 //! An input that fails is written to `target/fuzz-failures/` for replay.
 
+mod common;
+
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -293,26 +295,22 @@ fn shard_dirs() -> &'static (PathBuf, PathBuf, Vec<u8>, Vec<u8>) {
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).unwrap();
         for k in 1..=2 {
-            let o = std::process::Command::new(env!("CARGO_BIN_EXE_sweep"))
-                .args([
+            let (shard, out) = (format!("{k}/2"), format!("s{k}"));
+            let args = [
+                &[
                     "--hgust",
                     "6,10",
                     "--cases",
                     "450g,150g",
-                    "--t-gust",
-                    "3",
-                    "--duration",
-                    "4.5",
-                    "--backend",
-                    "cpu",
-                    "--quiet",
                     "--shard",
-                    &format!("{k}/2"),
+                    &shard,
                     "--out",
-                ])
-                .arg(tmp.join(format!("s{k}")))
-                .output()
-                .unwrap();
+                    &out,
+                ],
+                common::bin::SHORT_RUN,
+            ]
+            .concat();
+            let o = common::bin::sweep(&args, &tmp);
             assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         }
         let fuzz = tmp.join("fuzzshard");

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::bin::sweep;
+use common::bin::{sweep, SHORT_RUN};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -127,24 +127,12 @@ fn a_result_file_name_taken_by_a_fifo_is_not_replaced() {
     let out = tmp.path().join("res");
     std::fs::create_dir(&out).unwrap();
     mkfifo(&out.join("envelope.csv"));
-    let o = sweep(
-        &[
-            "--hgust",
-            "8",
-            "--cases",
-            "450g",
-            "--t-gust",
-            "3",
-            "--duration",
-            "4.5",
-            "--backend",
-            "cpu",
-            "--quiet",
-            "--out",
-            "res",
-        ],
-        tmp.path(),
-    );
+    let args = [
+        &["--hgust", "8", "--cases", "450g", "--out", "res"],
+        SHORT_RUN,
+    ]
+    .concat();
+    let o = sweep(&args, tmp.path());
     // Refused before the sweep runs, as bad input.
     refused(&o, "sweep into a FIFO", &["envelope.csv", "is a FIFO"]);
     assert!(is_fifo(&out.join("envelope.csv")));

@@ -12,3 +12,14 @@ pub fn sweep(args: &[&str], cwd: &Path) -> Output {
         .output()
         .expect("run sweep")
 }
+
+/// The short window of the CLI tests: gust at 3 s, 4.5 s simulated, on the CPU, no summary.
+pub const SHORT_RUN: &[&str] = &[
+    "--t-gust",
+    "3",
+    "--duration",
+    "4.5",
+    "--backend",
+    "cpu",
+    "--quiet",
+];
