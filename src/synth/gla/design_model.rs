@@ -1,5 +1,5 @@
 //! The reduced, normalised design model of one case (module header, "Design model") and the
-//! channels of objectives 1 and 2 on it, with the stacked plant of the full-order bound.
+//! channels of objectives 1, 2 and 5 (relative) on it, with the stacked plant of the full-order bound.
 
 use super::relative::relative_weight;
 use super::scales::{rows_of, select_rows, Scales, GUST, WRBM};
@@ -14,7 +14,7 @@ use crate::synth::hinfstruct::{Channel, GenPlant};
 pub struct DesignModel {
     /// Case label.
     pub label: String,
-    /// Channels of objectives 1 and 2.
+    /// Channels of objectives 1 and 2, and the relative objective when the spec has one.
     pub channels: Vec<Channel>,
     /// Reduced model order and the a-priori error bound (normalised units).
     pub reduced_order: usize,
@@ -31,7 +31,7 @@ pub struct DesignModel {
     pub stacked: GenPlant,
 }
 
-/// The normalised, reduced design model of one case and its objective-1/2 channels.
+/// The normalised, reduced design model of one case and its channels (objectives 1, 2 and the relative one).
 pub fn design_model(
     label: &str,
     plant: &StateSpace<Continuous>,

@@ -36,11 +36,12 @@
 //! traded below its target for another, which the acceptance criteria do not allow.
 //!
 //! **Files**, each importing only this one and those above it: `spec` (the TOML specification and
-//! its checks), `relative` (the weight of objective 5), `scales` (the normalisation scales and the output-row helpers), `design_model` (the
-//! reduced, normalised design model with the channels of objectives 1 and 2), `objectives`
-//! (objectives 3 and 4, the full-order lower bounds), `design` (one design, the per-case and robust
-//! driver [`synthesize_gla`]), `analysis` (full-order analysis of a physical controller). This file
-//! holds the error.
+//! its checks), `relative` (the weight of objective 5), `scales` (the normalisation scales and the
+//! selection of output rows), `design_model` (the reduced, normalised design model with the
+//! channels of objectives 1, 2 and 5), `objectives` (objectives 3 and 4, the full-order lower
+//! bounds), `design` (one design, the per-case and robust driver [`synthesize_gla`]), `analysis`
+//! (full-order analysis of a physical controller and the per-H 1-cosine check). This file holds
+//! the error.
 
 mod analysis;
 mod design;
