@@ -77,12 +77,11 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(Vec<ScenarioRow>, RunInfo), ReportErro
     check_same_modes(dirs, &all)?;
     check_shards(dirs, &infos)?;
     for (d, (dir, info)) in dirs.iter().zip(&infos).enumerate() {
-        let rows: Vec<ScenarioRow> = all
-            .iter()
-            .filter(|(_, k)| *k == d)
-            .map(|(r, _)| r.clone())
-            .collect();
-        check_rows(dir, info, &rows)?;
+        check_rows(
+            dir,
+            info,
+            all.iter().filter(|(_, k)| *k == d).map(|(r, _)| r),
+        )?;
     }
     all.sort_by_key(|(r, _)| r.scenario);
     check_no_duplicates(dirs, &all)?;
@@ -126,20 +125,31 @@ fn verify_files(dir: &Path, info: &RunInfo) -> Result<(), ReportError> {
 
 /// The rows of a shard agree with its run.json (`n_runs`), and no `ok` row has a peak that is not
 /// finite (a diverged run is flagged, not `ok`).
-fn check_rows(dir: &Path, info: &RunInfo, rows: &[ScenarioRow]) -> Result<(), ReportError> {
+fn check_rows<'a>(
+    dir: &Path,
+    info: &RunInfo,
+    rows: impl Iterator<Item = &'a ScenarioRow>,
+) -> Result<(), ReportError> {
     let path = dir.join("scenarios.csv");
-    if rows.len() != info.n_runs {
+    let (mut n, mut not_finite) = (0usize, None);
+    for r in rows {
+        n += 1;
+        let ok = r.status == super::RunStatus::Ok;
+        if ok
+            && not_finite.is_none()
+            && !(r.wrbm_peak_nm.is_finite() && r.wrbm_peak_ol_nm.is_finite())
+        {
+            not_finite = Some(r);
+        }
+    }
+    if n != info.n_runs {
         return Err(ReportError::Merge(format!(
-            "{} has {} rows but its run.json says n_runs = {}",
+            "{} has {n} rows but its run.json says n_runs = {}",
             path.display(),
-            rows.len(),
             info.n_runs
         )));
     }
-    if let Some(r) = rows.iter().find(|r| {
-        r.status == super::RunStatus::Ok
-            && !(r.wrbm_peak_nm.is_finite() && r.wrbm_peak_ol_nm.is_finite())
-    }) {
+    if let Some(r) = not_finite {
         return Err(ReportError::Merge(format!(
             "{}: scenario {} under '{}' is ok but its peak is not finite",
             path.display(),
@@ -306,7 +316,7 @@ pub fn check_shard_set(dirs: &[PathBuf]) -> Result<ShardCheck, ReportError> {
         let info = read_run_json(&d.join("run.json"))?;
         let sound = verify_files(&d, &info).is_ok()
             && read_scenarios_csv(&d.join("scenarios.csv"))
-                .is_ok_and(|rows| check_rows(&d, &info, &rows).is_ok());
+                .is_ok_and(|rows| check_rows(&d, &info, rows.iter()).is_ok());
         if sound {
             complete.push(d);
             infos.push(info);
