@@ -309,10 +309,17 @@ fn gusts_csv(
     let mut csv = String::from(
         "controller,case,hgust_m,ol_peak_nm_per_mps,cl_peak_nm_per_mps,cl_over_ol,raised\n",
     );
+    // The open loop of each case once, for its own controller and the robust one.
+    let mut ol: Vec<Option<Vec<f64>>> = vec![None; bundle.cases.len()];
     for (ki, ci) in pairs(bundle.cases.len(), ctrls.len()) {
         let (kl, k) = &ctrls[ki];
         let c = &bundle.cases[ci];
-        let rows = gla::gust_check(continuous(&c.plant, &c.label)?, k, bundle.airspeed_mps, &hs)?;
+        let plant = continuous(&c.plant, &c.label)?;
+        let ol_case = match &ol[ci] {
+            Some(p) => p,
+            None => ol[ci].insert(gla::check_peaks(plant, bundle.airspeed_mps, &hs)?),
+        };
+        let rows = gla::gust_check_against(ol_case, plant, k, bundle.airspeed_mps, &hs)?;
         for r in &rows {
             let _ = writeln!(
                 csv,

@@ -91,30 +91,49 @@ pub fn gust_check(
     airspeed_mps: f64,
     hgust_m: &[f64],
 ) -> Result<Vec<GustCheck>, LtiError> {
-    let err = |e: crate::model::ModelError| LtiError::Precondition(e.to_string());
-    let cl = closed_loop_full(plant, k)?;
-    let peaks = |s: &StateSpace<Continuous>| {
-        crate::model::gust_peaks_window(
-            s,
-            WRBM,
-            hgust_m,
-            airspeed_mps,
-            CHECK_DT_S,
-            CHECK_AFTER_S,
-            0.0,
-        )
-        .map_err(err)
-    };
-    let (ol, clp) = (peaks(plant)?, peaks(&cl)?);
-    Ok(ol
+    let ol = check_peaks(plant, airspeed_mps, hgust_m)?;
+    gust_check_against(&ol, plant, k, airspeed_mps, hgust_m)
+}
+
+/// [`gust_check`] with the open loop's peaks already computed ([`check_peaks`] of `plant` on the
+/// same lengths), for several controllers on one plant.
+pub fn gust_check_against(
+    ol_nm_per_mps: &[f64],
+    plant: &StateSpace<Continuous>,
+    k: &StateSpace<Continuous>,
+    airspeed_mps: f64,
+    hgust_m: &[f64],
+) -> Result<Vec<GustCheck>, LtiError> {
+    let cl = check_peaks(&closed_loop_full(plant, k)?, airspeed_mps, hgust_m)?;
+    Ok(hgust_m
         .iter()
-        .zip(&clp)
-        .map(|(o, c)| GustCheck {
-            hgust_m: o.hgust_m,
-            ol_nm_per_mps: o.peak_nm_per_mps,
-            cl_nm_per_mps: c.peak_nm_per_mps,
+        .zip(ol_nm_per_mps.iter().zip(cl))
+        .map(|(&h, (&o, c))| GustCheck {
+            hgust_m: h,
+            ol_nm_per_mps: o,
+            cl_nm_per_mps: c,
         })
         .collect())
+}
+
+/// The 1-cosine WRBM peaks of the per-H check of `sys` (input `w_gust`, output `wrbm`): 1 m/s,
+/// exact FOH at [`CHECK_DT_S`], [`CHECK_AFTER_S`] past the end of the longest gust.
+pub fn check_peaks(
+    sys: &StateSpace<Continuous>,
+    airspeed_mps: f64,
+    hgust_m: &[f64],
+) -> Result<Vec<f64>, LtiError> {
+    crate::model::gust_peaks_window(
+        sys,
+        WRBM,
+        hgust_m,
+        airspeed_mps,
+        CHECK_DT_S,
+        CHECK_AFTER_S,
+        0.0,
+    )
+    .map(|p| p.iter().map(|g| g.peak_nm_per_mps).collect())
+    .map_err(|e| LtiError::Precondition(e.to_string()))
 }
 
 /// Closed loop of the full plant with a physical controller: inputs `w_gust`, outputs every plant

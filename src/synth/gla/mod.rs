@@ -52,8 +52,8 @@ mod scales;
 mod spec;
 
 pub use analysis::{
-    analyse, check_hgust_m, closed_loop_full, gust_check, GlaAnalysis, GustCheck, CHECK_DT_S,
-    RATIO_BAND_RAD_S,
+    analyse, check_hgust_m, check_peaks, closed_loop_full, gust_check, gust_check_against,
+    GlaAnalysis, GustCheck, CHECK_DT_S, RATIO_BAND_RAD_S,
 };
 pub use design::{denormalise, design, static_law_start, synthesize_gla, GlaDesign, GlaSynthesis};
 pub use design_model::{design_model, DesignModel};
